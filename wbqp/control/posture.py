@@ -1,0 +1,56 @@
+"""Posture/walking controller, Eq. (28)-(30).
+
+    e_p = p_d - p,    e_c = c_d - c,    u = c_d' - k_p e_p + k_c e_c        (horizontal x, y)
+
+and u_z = c_d,z' + k_c e_c,z vertically (no ZMP term). u is the CoM velocity the resolution
+must realise (Eq. 39); p is the measured multibody ZMP (wbqp.zmp).
+
+Discrete time. The ZMP feeds through the CoM acceleration, p = c - c''/w_n^2 (Eq. 4), and
+c'' is the change of u itself, so using the ZMP measured one tick late closes an explicit
+loop of gain k_p / (w_n^2 dt) (18 for Talos at 200 Hz and k_p = 1): unstable. The law is
+therefore solved for the ZMP of the current tick, predicted from the last measurement p_{k-1}
+by the change of CoM acceleration the command makes,
+
+    p_k(u) = p_{k-1} - (c''_k(u) - c''_{k-1}) / w_n^2,    c''_k(u) = (u - u_{k-1}) / dt,
+
+and Eq. (30) with p = p_k(u) is linear in u. For a point mass this is Eq. (30) exactly (the
+implicit Euler step of its continuous-time loop); the multibody parts of the ZMP enter
+through the measurement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wbqp.robot import FloatArray
+
+
+@dataclass
+class PostureController:
+    kp: float  # ZMP gain k_p [1/s]
+    kc: float  # CoM gain k_c [1/s]
+    dt: float  # control period [s]
+    u_prev: FloatArray = field(default_factory=lambda: np.zeros(3))  # u_{k-1} [m/s]
+
+    def command(
+        self,
+        c_d: FloatArray,
+        c_d_dot: FloatArray,
+        p_d: FloatArray,
+        c: FloatArray,
+        p_prev: FloatArray,
+        c_ddot_prev: FloatArray,
+        omega_n2: float,
+    ) -> FloatArray:
+        """u (3,) [m/s] from the references, the CoM c, and the ZMP p_{k-1} and CoM
+        acceleration c''_{k-1} measured one tick earlier; omega_n2 = g / c_z [1/s^2]."""
+        e_c = c_d - c
+        u = c_d_dot + self.kc * e_c
+        beta = self.kp / (omega_n2 * self.dt)
+        # u = c_d' + k_c e_c - k_p (p_d - p_k(u)), solved for u (module docstring)
+        p_free = p_prev + (c_ddot_prev[:2] + self.u_prev[:2] / self.dt) / omega_n2
+        u[:2] = (u[:2] - self.kp * (p_d - p_free)) / (1.0 + beta)
+        self.u_prev = u
+        return np.asarray(u)

@@ -1,0 +1,75 @@
+"""Typed errors. Each message is one line a user can act on; the CLI prints it and exits 2."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+
+class WbqpError(Exception):
+    """Base class of every error wbqp raises on purpose."""
+
+
+class InputError(WbqpError):
+    """Bad user input (task file, robot config, command-line value): exit code 2."""
+
+    def __init__(self, file: str | Path | None, path: str, found: str, expected: str) -> None:
+        where = f"{file}: " if file is not None else ""
+        field = f"{path}: " if path else ""
+        super().__init__(f"{where}{field}found {found}; expected {expected}")
+        self.file = file
+        self.path = path
+
+
+class TaskFileError(InputError):
+    """A task file that does not follow the contract (docs/task-files.md)."""
+
+
+class RobotConfigError(InputError):
+    """A robot config in robots/ that does not match its URDF."""
+
+
+class SolverError(WbqpError):
+    """A resolution that could not produce joint rates."""
+
+
+def field_path(loc: Sequence[int | str]) -> str:
+    """`('phases', 1, 'targets', 0, 'limb')` -> `phases[1].targets[0].limb`."""
+    out = ""
+    for item in loc:
+        if isinstance(item, int):
+            out += f"[{item}]"
+        else:
+            out += f".{item}" if out else str(item)
+    return out
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def from_validation(
+    cls: type[InputError], file: str | Path, exc: ValidationError, tags: frozenset[str] = frozenset()
+) -> InputError:
+    """Turn the first error of a pydantic ValidationError into a one-line InputError.
+
+    `tags` are union tags pydantic puts in the location; they are not field names.
+    """
+    errors = exc.errors(include_url=False)
+    err = errors[0]
+    loc = [p for p in err["loc"] if p not in tags]
+    extra = len(errors) - 1
+    more = f" (and {extra} more error{'s' if extra > 1 else ''})" if extra else ""
+    ctx = err.get("ctx") or {}
+    if err["type"] == "unknown_key":
+        return cls(file, field_path(loc), f"unknown key {ctx['key']!r}", ctx["allowed"] + more)
+    if err["type"] == "missing":
+        return cls(file, field_path(loc), "nothing", "this required field" + more)
+    msg = err["msg"]
+    for prefix in ("Input should be ", "Value error, ", "Assertion failed, "):
+        msg = msg.removeprefix(prefix)
+    return cls(file, field_path(loc), _short(err.get("input")), msg + more)

@@ -1,0 +1,148 @@
+"""What a run writes (docs/run-output.md): the npz arrays and the JSON summary.
+
+Every figure of the summary is computed here from the recorded configurations, the same
+way an independent checker would: forward kinematics of each `q`, the multibody ZMP by
+central differences, limits from the URDF.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from wbqp.robot import FEET, LIMBS, FloatArray
+from wbqp.run import RunRecord
+from wbqp.zmp import ZmpMeter, signed_margin, support_polygon
+
+
+class Measures:
+    """Per-tick quantities recomputed from the configurations of a `RunRecord`."""
+
+    def __init__(self, rec: RunRecord) -> None:
+        robot = rec.robot
+        model, data = robot.model, robot.model.createData()
+        T = len(rec.q)
+        self.com = np.zeros((T, 3))
+        self.limb_pos = np.zeros((T, len(LIMBS), 3))
+        self.limb_rot = np.zeros((T, len(LIMBS), 3, 3))
+        self.margin = np.zeros(T)
+        for k, q in enumerate(rec.q):
+            self.com[k] = pin.centerOfMass(model, data, q)
+            pin.framesForwardKinematics(model, data, q)
+            for i, limb in enumerate(LIMBS):
+                placement = data.oMf[robot.limbs[limb].frame_id]
+                self.limb_pos[k, i] = placement.translation
+                self.limb_rot[k, i] = placement.rotation
+        self.zmp = ZmpMeter(robot, rec.scenario.dt).trajectory(rec.q)
+        for k in range(T):
+            corners = [
+                robot.soles[foot].corners(pin.SE3(self.limb_rot[k, i], self.limb_pos[k, i]))
+                for i, foot in enumerate(FEET)
+                if rec.support[k, i]
+            ]
+            self.margin[k] = signed_margin(self.zmp[k], support_polygon(np.vstack(corners)))
+        self.q_full = robot.full_configuration(rec.q)
+
+
+def support_drift(rec: RunRecord, m: Measures) -> float:
+    """Largest distance [m] of a support foot from where its current support interval began."""
+    worst = 0.0
+    for i in range(len(FEET)):
+        since: FloatArray | None = None
+        for k in range(len(rec.q)):
+            if not rec.support[k, i]:
+                since = None
+                continue
+            if since is None:
+                since = m.limb_pos[k, i]
+            worst = max(worst, float(np.linalg.norm(m.limb_pos[k, i] - since)))
+    return worst
+
+
+def phase_end_errors(rec: RunRecord, m: Measures) -> tuple[float, float]:
+    """(CoM, target) errors [m] at each phase end against where the task file puts them."""
+    sc = rec.scenario
+    com_err, target_err = 0.0, 0.0
+    for index in range(len(sc.phases)):
+        end = int(sc.phase_starts[index + 1])
+        if end >= len(rec.q):
+            break
+        com_err = max(com_err, float(np.linalg.norm(m.com[end] - rec.com_goals[index])))
+        for i, goal in rec.target_goals.get(index, {}).items():
+            target_err = max(target_err, float(np.linalg.norm(m.limb_pos[end, i] - goal)))
+    return com_err, target_err
+
+
+def summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
+    robot = rec.robot
+    full = robot.full_model
+    ticks = rec.tick_time[1:] * 1e6
+    joints = m.q_full[:, 7:]
+    lower, upper = full.lowerPositionLimit[7:], full.upperPositionLimit[7:]
+    violation = np.maximum(np.maximum(joints - upper, lower - joints), 0.0)
+    dt = rec.scenario.dt
+    vlim = full.velocityLimit[6:]
+    qdot = np.abs(np.diff(joints, axis=0)) / dt if len(joints) > 1 else np.zeros((1, len(vlim)))
+    ratio = qdot[:, vlim > 0] / vlim[vlim > 0]
+    target_err = np.linalg.norm(m.limb_pos - rec.target_ref, axis=2)
+    com_end, target_end = phase_end_errors(rec, m)
+    return {
+        "solver": rec.solver,
+        "robot": robot.name,
+        "ticks": int(len(rec.q) - 1),
+        "tick_us_median": float(np.median(ticks)) if len(ticks) else 0.0,
+        "tick_us_p95": float(np.percentile(ticks, 95)) if len(ticks) else 0.0,
+        "max_com_error_m": float(np.max(np.linalg.norm(m.com - rec.com_ref, axis=1))),
+        "max_support_drift_m": support_drift(rec, m),
+        "max_target_error_m": float(np.nanmax(target_err, initial=0.0)),
+        "final_target_error_m": target_end,
+        "max_joint_limit_violation_rad": float(np.max(violation)),
+        "max_velocity_ratio": float(np.max(ratio)) if ratio.size else 0.0,
+        "min_zmp_margin_m": float(np.min(m.margin)),
+        "failures": int(rec.failures),
+        # additions (docs/run-output.md)
+        "max_phase_end_com_error_m": com_end,
+        "max_zmp_error_m": float(np.max(np.linalg.norm(m.zmp - rec.zmp_ref, axis=1))),
+        "aborted": bool(rec.aborted),
+        "unmet_tasks": {name: float(r) for name, r in rec.unmet.items()},
+    }
+
+
+def write_npz(path: Path, rec: RunRecord, m: Measures) -> None:
+    T = len(rec.q)
+    robot = rec.robot
+    np.savez(
+        path,
+        t=np.arange(T) * rec.scenario.dt,
+        q=m.q_full,
+        joint_names=np.array(robot.full_joint_names),
+        robot=np.array(robot.name),
+        urdf=np.array(str(robot.urdf_path)),
+        com_ref=rec.com_ref,
+        com=m.com,
+        zmp_ref=rec.zmp_ref,
+        zmp=m.zmp,
+        tick_time=rec.tick_time,
+        # additions (docs/run-output.md)
+        support=rec.support,
+        limb_names=np.array(LIMBS),
+        limb_pos=m.limb_pos,
+        target_ref=rec.target_ref,
+        zmp_margin=m.margin,
+        phase_starts=rec.scenario.phase_starts * rec.scenario.dt,
+    )
+
+
+def write_json(path: Path | None, data: Any) -> None:
+    """Write `data` as JSON to `path`, or to standard output when `path` is '-'."""
+    text = json.dumps(data, indent=2)
+    if path is None:
+        return
+    if str(path) == "-":
+        print(text)
+    else:
+        path.write_text(text + "\n")

@@ -1,0 +1,157 @@
+"""The run loop: one pass through a task file's phases with one solver.
+
+Per tick k (period dt):
+  1. kinematics at q_k;
+  2. references of the phase (wbqp.scenario);
+  3. the posture controller's u (Eq. 30) from the CoM and the multibody ZMP measured one
+     tick earlier (the ZMP needs the acceleration, hence the delay);
+  4. the solver turns the tick's Command into joint rates v;
+  5. q_{k+1} = q_k (+) v dt, then the base pose is re-anchored so the base limb's end frame
+     sits exactly on its reference placement.
+`tick_time` covers 1, 3, 4 and 5 (not the ZMP measurement, which stands in for sensing,
+nor logging).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from wbqp.control.posture import PostureController
+from wbqp.errors import InputError
+from wbqp.kinematics import Kinematics
+from wbqp.robot import FEET, LIMBS, FloatArray, Robot
+from wbqp.scenario import GRAVITY, Scenario
+from wbqp.solvers import Solver
+from wbqp.solvers.fsem import FsemSolver
+from wbqp.taskfile import TaskFile
+from wbqp.tasks import build_command
+from wbqp.zmp import ZmpMeter
+
+SOLVERS = ("qp", "fsem", "placo")
+
+
+def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
+    if name == "fsem":
+        return FsemSolver(robot)
+    raise InputError(None, "--solver", repr(name), "fsem (qp and placo land with the QP issue)")
+
+
+@dataclass
+class RunRecord:
+    """Everything a run produced, per tick, in the reduced model (see wbqp.record)."""
+
+    robot: Robot
+    scenario: Scenario
+    solver: str
+    q: FloatArray  # (T, nq) reduced
+    com_ref: FloatArray  # (T, 3)
+    zmp_ref: FloatArray  # (T, 2)
+    zmp_measured: FloatArray  # (T, 2) the controller's ZMP input (one tick late)
+    support: FloatArray  # (T, 2) bool: left, right foot in support
+    target_ref: FloatArray  # (T, 4, 3) target position per limb, NaN where none
+    tick_time: FloatArray  # (T,) [s]
+    failures: int = 0
+    aborted: bool = False
+    unmet: dict[str, float] = field(default_factory=dict)  # task -> largest residual seen
+    target_goals: dict[int, dict[int, FloatArray]] = field(default_factory=dict)  # phase -> limb -> end
+    com_goals: dict[int, FloatArray] = field(default_factory=dict)  # phase -> c_d at its end
+    ticks_done: int = 0
+
+
+def run(
+    task: TaskFile,
+    robot: Robot,
+    solver_name: str,
+    progress: Callable[[int, int], None] | None = None,
+) -> RunRecord:
+    """Run `task` with solver `solver_name`; see the module docstring."""
+    scenario = Scenario(task, robot)
+    solver = make_solver(solver_name, robot, task)
+    kin = Kinematics(robot)
+    meter = ZmpMeter(robot, task.dt)
+    controller = PostureController(task.controller.kp, task.controller.kc, task.dt)
+    model, dt = robot.model, task.dt
+    anchor = model.createData()
+    T = scenario.n_ticks + 1
+    rec = RunRecord(
+        robot=robot,
+        scenario=scenario,
+        solver=solver_name,
+        q=np.zeros((T, model.nq)),
+        com_ref=np.zeros((T, 3)),
+        zmp_ref=np.zeros((T, 2)),
+        zmp_measured=np.zeros((T, 2)),
+        support=np.zeros((T, 2), dtype=bool),
+        target_ref=np.full((T, len(LIMBS), 3), np.nan),
+        tick_time=np.zeros(T),
+    )
+    q = robot.q_nominal.copy()
+    rec.q[0] = q
+    v_safe = np.zeros(model.nv)
+    for k in range(T):
+        start = time.perf_counter()
+        kin.update(q)
+        elapsed = time.perf_counter() - start
+        refs = scenario.at(k, kin)
+        rec.com_ref[k] = refs.com
+        rec.zmp_ref[k] = refs.zmp
+        rec.support[k] = [foot in refs.support for foot in FEET]
+        for i, limb in enumerate(LIMBS):
+            if limb in refs.targeted:
+                rec.target_ref[k, i] = refs.poses[limb].placement.translation
+        if refs.phase not in rec.target_goals:
+            rec.com_goals[refs.phase] = refs.com_goal.copy()
+            rec.target_goals[refs.phase] = {
+                LIMBS.index(limb): end.translation.copy() for limb, end in refs.target_ends.items()
+            }
+        # the ZMP of tick k-1, from q_{k-2}, q_{k-1}, q_k (at rest before the start)
+        if k == 0:
+            p, c_ddot = kin.c[:2].copy(), np.zeros(3)
+        else:
+            p, c_ddot = meter.at(rec.q[max(k - 2, 0)], rec.q[k - 1], q)
+        rec.zmp_measured[k] = p
+        if k == T - 1:
+            break
+        start = time.perf_counter()
+        u = controller.command(refs.com, refs.com_velocity, refs.zmp, kin.c, p, c_ddot, GRAVITY / kin.c[2])
+        cmd = build_command(refs, kin, u, task.controller.task_gain, dt)
+        sol = solver.solve(kin, cmd, dt)
+        v = sol.v
+        if not sol.ok or not np.all(np.isfinite(v)):
+            rec.failures += 1
+            v = v_safe
+        else:
+            v_safe = v
+        for name, residual in sol.unmet.items():
+            rec.unmet[name] = max(rec.unmet.get(name, 0.0), residual)
+        q_next = pin.integrate(model, q, v * dt)
+        q_next = reanchor(model, anchor, q_next, kin.limbs[refs.base_limb].frame_id, refs.poses[refs.base_limb].placement)
+        rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
+        if not np.all(np.isfinite(q_next)):
+            rec.aborted = True
+            break
+        q = q_next
+        rec.q[k + 1] = q
+        rec.ticks_done = k + 1
+        if progress is not None:
+            progress(k + 1, T - 1)
+    if rec.aborted:
+        n = rec.ticks_done + 1
+        for name in ("q", "com_ref", "zmp_ref", "zmp_measured", "support", "target_ref", "tick_time"):
+            setattr(rec, name, getattr(rec, name)[:n])
+    return rec
+
+
+def reanchor(model: pin.Model, data: pin.Data, q: FloatArray, frame_id: int, placement: pin.SE3) -> FloatArray:
+    """Move the free-flyer so frame `frame_id` is exactly at `placement` (joints unchanged)."""
+    pin.forwardKinematics(model, data, q)
+    actual = pin.updateFramePlacement(model, data, frame_id)
+    base = placement * actual.inverse() * pin.XYZQUATToSE3(q[:7])
+    q = q.copy()
+    q[:7] = pin.SE3ToXYZQUAT(base)
+    return q

@@ -1,0 +1,26 @@
+"""Resolutions of a tick's `Command` into joint rates: fsem (the paper), qp, placo (the peer)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from wbqp.kinematics import Kinematics
+from wbqp.robot import FloatArray
+from wbqp.tasks import Command
+
+
+@dataclass
+class Solution:
+    """Joint rates v (reduced model, pinocchio's convention) and what the solver has to say."""
+
+    v: FloatArray
+    ok: bool = True
+    message: str = ""
+    unmet: dict[str, float] = field(default_factory=dict)  # task name -> residual norm
+
+
+class Solver(Protocol):
+    name: str
+
+    def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution: ...

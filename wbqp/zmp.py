@@ -1,0 +1,78 @@
+"""Multibody ZMP on flat ground z = 0, support polygons and margins.
+
+With total mass m, CoM c, f = m c'' and L' the rate of angular momentum about the CoM
+(pinocchio's centroidal momentum rate), the ground reaction's centre of pressure is
+
+    p_x = c_x - (c_z f_x + L'_y) / (f_z + m g),   p_y = c_y - (c_z f_y - L'_x) / (f_z + m g),
+
+which is Eq. (4) for a point mass. Velocities and accelerations come from the configuration
+sequence by central differences on the configuration manifold.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from scipy.spatial import ConvexHull
+
+from wbqp.robot import FloatArray, Robot
+
+GRAVITY = 9.81  # [m/s^2]
+
+
+class ZmpMeter:
+    """Multibody ZMP of a motion sampled every `dt` seconds."""
+
+    def __init__(self, robot: Robot, dt: float) -> None:
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.dt = dt
+        self.mass = robot.total_mass_kg
+
+    def at(self, q_prev: FloatArray, q: FloatArray, q_next: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """ZMP (2,) [m] and CoM acceleration (3,) [m/s^2] at the middle of three samples."""
+        model, dt = self.model, self.dt
+        v_before = pin.difference(model, q_prev, q) / dt
+        v_after = pin.difference(model, q, q_next) / dt
+        v = 0.5 * (v_before + v_after)
+        a = (v_after - v_before) / dt
+        dhg = pin.computeCentroidalMomentumTimeVariation(model, self.data, q, v, a)
+        p = zmp_from_momentum_rate(self.data.com[0], dhg.linear, dhg.angular, self.mass)
+        return p, dhg.linear / self.mass
+
+    def trajectory(self, qs: FloatArray) -> FloatArray:
+        """ZMP (T, 2) of a configuration sequence; at rest before the first sample, at constant
+        velocity after the last."""
+        before = qs[0]
+        after = pin.integrate(self.model, qs[-1], pin.difference(self.model, qs[-2], qs[-1])) if len(qs) > 1 else qs[-1]
+        padded = [before, *qs, after]
+        return np.array([self.at(padded[k], padded[k + 1], padded[k + 2])[0] for k in range(len(qs))])
+
+
+def zmp_from_momentum_rate(c: FloatArray, f: FloatArray, dL: FloatArray, mass: float) -> FloatArray:
+    """The formula of the module docstring: c [m], f = m c'' [N], L' [N m] about the CoM."""
+    fz = f[2] + mass * GRAVITY
+    return np.array([c[0] - (c[2] * f[0] + dL[1]) / fz, c[1] - (c[2] * f[1] - dL[0]) / fz])
+
+
+def support_polygon(corners: FloatArray) -> FloatArray:
+    """Convex hull (counter-clockwise vertices, (k, 2)) of sole corners (n, 2 or 3)."""
+    points = np.asarray(corners)[:, :2]
+    hull = ConvexHull(points)
+    return np.asarray(points[hull.vertices])
+
+
+def signed_margin(point: FloatArray, polygon: FloatArray) -> float:
+    """Signed distance [m] from `point` to the edge of a convex CCW polygon, > 0 inside."""
+    p = np.asarray(point)[:2]
+    a = polygon
+    b = np.roll(polygon, -1, axis=0)
+    edge = b - a
+    length = np.linalg.norm(edge, axis=1)
+    rel = p - a
+    inside_dist = (edge[:, 0] * rel[:, 1] - edge[:, 1] * rel[:, 0]) / length  # left of edge > 0
+    if np.all(inside_dist >= 0.0):
+        return float(np.min(inside_dist))
+    t = np.clip(np.sum(rel * edge, axis=1) / length**2, 0.0, 1.0)
+    closest = a + t[:, None] * edge
+    return -float(np.min(np.linalg.norm(closest - p, axis=1)))
