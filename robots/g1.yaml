@@ -35,10 +35,10 @@ nominal:
     right_ankle_pitch_joint: -0.3
     left_shoulder_pitch_joint: 0.2
     left_shoulder_roll_joint: 0.2
-    left_elbow_joint: 0.9
+    left_elbow_joint: 0.6
     right_shoulder_pitch_joint: 0.2
     right_shoulder_roll_joint: -0.2
-    right_elbow_joint: 0.9
+    right_elbow_joint: 0.6
 soles:   # from the URDF's contact spheres, in the ankle roll link frame [m]
   left_foot: {x: [-0.05, 0.12], y: [-0.03, 0.03], z: -0.03}
   right_foot: {x: [-0.05, 0.12], y: [-0.03, 0.03], z: -0.03}

@@ -10,7 +10,7 @@ phases:
   - duration: 2.0
     support: double
     targets:
-      - {limb: left_hand, offset: [0.25, -0.1, 0.2]}
-      - {limb: right_hand, offset: [0.25, 0.1, 0.2]}
+      - {limb: left_hand, offset: [0.3, 0.0, 0.1]}
+      - {limb: right_hand, offset: [0.3, 0.0, 0.1]}
   - duration: 1.0
     support: double

@@ -53,7 +53,10 @@ def _short(value: Any) -> str:
 
 
 def from_validation(
-    cls: type[InputError], file: str | Path, exc: ValidationError, tags: frozenset[str] = frozenset()
+    cls: type[InputError],
+    file: str | Path,
+    exc: ValidationError,
+    tags: frozenset[str] = frozenset(),
 ) -> InputError:
     """Turn the first error of a pydantic ValidationError into a one-line InputError.
 
@@ -69,7 +72,11 @@ def from_validation(
         return cls(file, field_path(loc), f"unknown key {ctx['key']!r}", ctx["allowed"] + more)
     if err["type"] == "missing":
         return cls(file, field_path(loc), "nothing", "this required field" + more)
-    msg = err["msg"]
-    for prefix in ("Input should be ", "Value error, ", "Assertion failed, "):
-        msg = msg.removeprefix(prefix)
+    if err["type"] in ("too_short", "too_long"):
+        n = ctx.get("min_length" if err["type"] == "too_short" else "max_length")
+        msg = f"{'at least' if err['type'] == 'too_short' else 'at most'} {n} items"
+    else:
+        msg = err["msg"]
+        for prefix in ("Input should be ", "Value error, ", "Assertion failed, "):
+            msg = msg.removeprefix(prefix)
     return cls(file, field_path(loc), _short(err.get("input")), msg + more)

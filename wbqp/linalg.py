@@ -9,11 +9,13 @@ from wbqp.robot import FloatArray
 # Numerical filtering of the pseudoinverse (Maciejewski & Klein 1988; Nakamura's damped
 # least squares): no damping while the smallest singular value is above SIGMA_SAFE, then a
 # damping that grows smoothly to LAMBDA_MAX as it reaches zero.
-SIGMA_SAFE = 0.02
-LAMBDA_MAX = 0.05
+SIGMA_SAFE = 0.01
+LAMBDA_MAX = 0.03
 
 
-def damped_pinv(J: FloatArray, sigma_safe: float = SIGMA_SAFE, lambda_max: float = LAMBDA_MAX) -> FloatArray:
+def damped_pinv(
+    J: FloatArray, sigma_safe: float = SIGMA_SAFE, lambda_max: float = LAMBDA_MAX
+) -> FloatArray:
     """J^+ with singularity-robust damping: lambda^2 = (1 - (s_min / sigma_safe)^2) lambda_max^2
     when s_min < sigma_safe, else 0, so away from singularities it is the exact Moore-Penrose
     pseudoinverse."""

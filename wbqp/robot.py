@@ -27,7 +27,8 @@ from wbqp.schema import StrictModel, read_yaml, validate
 
 LimbName = Literal["left_foot", "right_foot", "left_hand", "right_hand"]
 LIMBS: tuple[LimbName, ...] = ("left_foot", "right_foot", "left_hand", "right_hand")
-FEET: tuple[LimbName, ...] = ("left_foot", "right_foot")
+FootName = Literal["left_foot", "right_foot"]
+FEET: tuple[FootName, ...] = ("left_foot", "right_foot")
 HANDS: tuple[LimbName, ...] = ("left_hand", "right_hand")
 
 FloatArray = NDArray[np.float64]
@@ -66,7 +67,7 @@ class RobotConfig(StrictModel):
     limbs: dict[LimbName, LimbConfig]
     locked_joints: list[str] = Field(default_factory=list)
     nominal: NominalConfig = NominalConfig()
-    soles: dict[Literal["left_foot", "right_foot"], SoleConfig]
+    soles: dict[FootName, SoleConfig]
 
     @model_validator(mode="after")
     def _complete(self) -> RobotConfig:
@@ -107,8 +108,15 @@ class Sole:
     def corners(self, placement: pin.SE3) -> FloatArray:
         """The four corners in the world frame, (4, 3)."""
         local = np.array(
-            [[x, y, self.z] for x, y in ((self.x[0], self.y[0]), (self.x[1], self.y[0]),
-                                         (self.x[1], self.y[1]), (self.x[0], self.y[1]))]
+            [
+                [x, y, self.z]
+                for x, y in (
+                    (self.x[0], self.y[0]),
+                    (self.x[1], self.y[0]),
+                    (self.x[1], self.y[1]),
+                    (self.x[0], self.y[1]),
+                )
+            ]
         )
         return np.asarray(local @ placement.rotation.T + placement.translation)
 
@@ -161,7 +169,9 @@ class Robot:
         robots = models_share() / "example-robot-data" / "robots"
         self.urdf_path = robots / config.urdf
         if not self.urdf_path.is_file():
-            raise RobotConfigError(file, "urdf", repr(config.urdf), "a URDF inside example-robot-data")
+            raise RobotConfigError(
+                file, "urdf", repr(config.urdf), "a URDF inside example-robot-data"
+            )
         self.package_dirs = [str(models_share())]
         self.full_model: pin.Model = pin.buildModelFromUrdf(
             str(self.urdf_path), pin.JointModelFreeFlyer()
@@ -175,7 +185,9 @@ class Robot:
         self.model: pin.Model = pin.buildReducedModel(full, lock_ids, q_full)
         model = self.model
         if not model.existFrame(config.body_frame):
-            raise RobotConfigError(file, "body_frame", repr(config.body_frame), "a frame of the URDF")
+            raise RobotConfigError(
+                file, "body_frame", repr(config.body_frame), "a frame of the URDF"
+            )
         self.limbs = {name: self._limb(file, name, config.limbs[name]) for name in LIMBS}
         self._check_all_joints_assigned(file)
         self.soles = {name: Sole(s.x, s.y, s.z) for name, s in config.soles.items()}
@@ -198,7 +210,10 @@ class Robot:
         if not full.existJointName(name) or full.getJointId(name) == 1:
             joints = [full.names[j] for j in range(2, full.njoints)]
             raise RobotConfigError(
-                file, path, repr(name), f"a joint of {self.urdf_path.name} ({', '.join(joints[:6])}, ...)"
+                file,
+                path,
+                repr(name),
+                f"a joint of {self.urdf_path.name} ({', '.join(joints[:6])}, ...)",
             )
 
     def _nominal_full(self, file: Path) -> FloatArray:
@@ -206,20 +221,40 @@ class Robot:
         q = pin.neutral(full)
         if cfg.nominal.srdf_state is not None:
             if cfg.srdf is None:
-                raise RobotConfigError(file, "nominal.srdf_state", repr(cfg.nominal.srdf_state), "an `srdf` entry to read it from")
+                raise RobotConfigError(
+                    file,
+                    "nominal.srdf_state",
+                    repr(cfg.nominal.srdf_state),
+                    "an `srdf` entry to read it from",
+                )
             srdf = models_share() / "example-robot-data" / "robots" / cfg.srdf
             if not srdf.is_file():
-                raise RobotConfigError(file, "srdf", repr(cfg.srdf), "an SRDF inside example-robot-data")
+                raise RobotConfigError(
+                    file, "srdf", repr(cfg.srdf), "an SRDF inside example-robot-data"
+                )
             pin.loadReferenceConfigurations(full, str(srdf), False)
             if cfg.nominal.srdf_state not in full.referenceConfigurations:
-                raise RobotConfigError(file, "nominal.srdf_state", repr(cfg.nominal.srdf_state), f"a group state of {srdf.name}")
+                raise RobotConfigError(
+                    file,
+                    "nominal.srdf_state",
+                    repr(cfg.nominal.srdf_state),
+                    f"a group state of {srdf.name}",
+                )
             q = np.array(full.referenceConfigurations[cfg.nominal.srdf_state])
         for name, value in cfg.nominal.joints.items():
             self._check_joint(file, f"nominal.joints.{name}", name)
             j = full.getJointId(name)
-            lo, hi = full.lowerPositionLimit[full.idx_qs[j]], full.upperPositionLimit[full.idx_qs[j]]
+            lo, hi = (
+                full.lowerPositionLimit[full.idx_qs[j]],
+                full.upperPositionLimit[full.idx_qs[j]],
+            )
             if not lo <= value <= hi:
-                raise RobotConfigError(file, f"nominal.joints.{name}", f"{value}", f"a value in [{lo:.4g}, {hi:.4g}] rad")
+                raise RobotConfigError(
+                    file,
+                    f"nominal.joints.{name}",
+                    f"{value}",
+                    f"a value in [{lo:.4g}, {hi:.4g}] rad",
+                )
             q[full.idx_qs[j]] = value
         return np.asarray(q, dtype=float)
 
@@ -227,7 +262,9 @@ class Robot:
         model = self.model
         path = f"limbs.{name}"
         if not model.existFrame(cfg.end_frame):
-            raise RobotConfigError(file, f"{path}.end_frame", repr(cfg.end_frame), f"a frame of {self.urdf_path.name}")
+            raise RobotConfigError(
+                file, f"{path}.end_frame", repr(cfg.end_frame), f"a frame of {self.urdf_path.name}"
+            )
         frame_id = model.getFrameId(cfg.end_frame)
         chain = list(model.supports[model.frames[frame_id].parentJoint])[2:]  # drop universe, root
         chain_names = [model.names[j] for j in chain]
@@ -238,12 +275,20 @@ class Robot:
                 continue
             if joint not in chain_names:
                 raise RobotConfigError(
-                    file, f"{path}.joints[{i}]", repr(joint), f"a joint between the body and {cfg.end_frame} ({', '.join(chain_names)})"
+                    file,
+                    f"{path}.joints[{i}]",
+                    repr(joint),
+                    f"a joint between the body and {cfg.end_frame} ({', '.join(chain_names)})",
                 )
             joints.append(joint)
         for joint in chain_names:
             if joint not in joints:
-                raise RobotConfigError(file, f"{path}.joints", f"{cfg.joints}", f"every unlocked joint between the body and {cfg.end_frame}, including {joint!r}")
+                raise RobotConfigError(
+                    file,
+                    f"{path}.joints",
+                    f"{cfg.joints}",
+                    f"every unlocked joint from the body to {cfg.end_frame}, {joint!r} too",
+                )
         ids = [model.getJointId(j) for j in joints]
         return Limb(
             name=name,
@@ -269,7 +314,12 @@ class Robot:
         for j in range(2, self.model.njoints):
             name = self.model.names[j]
             if name not in assigned:
-                raise RobotConfigError(file, "locked_joints", f"joint {name!r} neither locked nor in a limb", "every joint either locked or listed in a limb")
+                raise RobotConfigError(
+                    file,
+                    "locked_joints",
+                    f"joint {name!r} neither locked nor in a limb",
+                    "every joint either locked or listed in a limb",
+                )
 
     def _place_on_ground(self, file: Path, q: FloatArray) -> FloatArray:
         """Move the free-flyer so both soles lie flat on z = 0, centred, heading along +x."""
@@ -295,13 +345,15 @@ class Robot:
             offset = np.max(np.abs(pin.log6(data.oMf[limb.frame_id].actInv(target)).vector))
             if offset > 1e-9:
                 raise RobotConfigError(
-                    file, "nominal", f"a posture where {foot} cannot be laid flat on the ground",
+                    file,
+                    "nominal",
+                    f"a posture where {foot} cannot be laid flat on the ground",
                     "a nominal posture with both soles nearly flat at the same height",
                 )
         return q
 
     def _leg_ik(self, q: FloatArray, limb: Limb, target: pin.SE3) -> FloatArray:
-        """Newton steps on the limb's joints that bring its end frame to `target` (a few 1e-4 rad)."""
+        """Newton steps on the limb's joints that bring its end frame to `target`."""
         model, data = self.model, self.model.createData()
         q = q.copy()
         for _ in range(20):
@@ -320,7 +372,7 @@ class Robot:
         return np.asarray(q)
 
     def full_configuration(self, q: FloatArray) -> FloatArray:
-        """Reduced configuration(s) (..., nq) -> the URDF model's (..., nq_full), locked joints held."""
+        """Reduced configuration(s) (..., nq) -> the URDF model's, locked joints held."""
         q = np.asarray(q)
         out = np.broadcast_to(self._q_full_template, (*q.shape[:-1], self.full_model.nq)).copy()
         out[..., self._full_q_idx] = q[..., self._red_q_idx]
@@ -336,5 +388,10 @@ def load_robot(name: str, extra_locked: tuple[str, ...] = ()) -> Robot:
     """Load the robot config `name` (a file in robots/ or a path) and its models."""
     path = config_path(name)
     if not path.is_file():
-        raise RobotConfigError(None, "robot", repr(name), f"a robot config in {robots_dir()} ({', '.join(available_robots())})")
+        raise RobotConfigError(
+            None,
+            "robot",
+            repr(name),
+            f"a robot config in {robots_dir()} ({', '.join(available_robots())})",
+        )
     return Robot(load_config(path), path, extra_locked)

@@ -58,7 +58,9 @@ class RunRecord:
     failures: int = 0
     aborted: bool = False
     unmet: dict[str, float] = field(default_factory=dict)  # task -> largest residual seen
-    target_goals: dict[int, dict[int, FloatArray]] = field(default_factory=dict)  # phase -> limb -> end
+    target_goals: dict[int, dict[int, FloatArray]] = field(
+        default_factory=dict
+    )  # phase -> limb -> end
     com_goals: dict[int, FloatArray] = field(default_factory=dict)  # phase -> c_d at its end
     ticks_done: int = 0
 
@@ -118,7 +120,9 @@ def run(
         if k == T - 1:
             break
         start = time.perf_counter()
-        u = controller.command(refs.com, refs.com_velocity, refs.zmp, kin.c, p, c_ddot, GRAVITY / kin.c[2])
+        u = controller.command(
+            refs.com, refs.com_velocity, refs.zmp, kin.c, p, c_ddot, GRAVITY / kin.c[2]
+        )
         cmd = build_command(refs, kin, u, task.controller.task_gain, dt)
         sol = solver.solve(kin, cmd, dt)
         v = sol.v
@@ -130,7 +134,13 @@ def run(
         for name, residual in sol.unmet.items():
             rec.unmet[name] = max(rec.unmet.get(name, 0.0), residual)
         q_next = pin.integrate(model, q, v * dt)
-        q_next = reanchor(model, anchor, q_next, kin.limbs[refs.base_limb].frame_id, refs.poses[refs.base_limb].placement)
+        q_next = reanchor(
+            model,
+            anchor,
+            q_next,
+            kin.limbs[refs.base_limb].frame_id,
+            refs.poses[refs.base_limb].placement,
+        )
         rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
         if not np.all(np.isfinite(q_next)):
             rec.aborted = True
@@ -142,12 +152,22 @@ def run(
             progress(k + 1, T - 1)
     if rec.aborted:
         n = rec.ticks_done + 1
-        for name in ("q", "com_ref", "zmp_ref", "zmp_measured", "support", "target_ref", "tick_time"):
+        for name in (
+            "q",
+            "com_ref",
+            "zmp_ref",
+            "zmp_measured",
+            "support",
+            "target_ref",
+            "tick_time",
+        ):
             setattr(rec, name, getattr(rec, name)[:n])
     return rec
 
 
-def reanchor(model: pin.Model, data: pin.Data, q: FloatArray, frame_id: int, placement: pin.SE3) -> FloatArray:
+def reanchor(
+    model: pin.Model, data: pin.Data, q: FloatArray, frame_id: int, placement: pin.SE3
+) -> FloatArray:
     """Move the free-flyer so frame `frame_id` is exactly at `placement` (joints unchanged)."""
     pin.forwardKinematics(model, data, q)
     actual = pin.updateFramePlacement(model, data, frame_id)

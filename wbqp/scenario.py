@@ -82,7 +82,8 @@ class Scenario:
 
     def phase_at(self, tick: int) -> int:
         """Index of the phase running at `tick` (the last phase holds at the final tick)."""
-        return int(min(np.searchsorted(self.phase_starts, tick, side="right") - 1, len(self.phases) - 1))
+        index = int(np.searchsorted(self.phase_starts, tick, side="right")) - 1
+        return min(index, len(self.phases) - 1)
 
     def _begin(self, index: int, kin: Kinematics) -> _PhaseStart:
         phase = self.phases[index]
@@ -128,10 +129,18 @@ class Scenario:
         for target in phase.targets:
             begin = start.limbs[target.limb]
             offset = np.asarray(target.offset, dtype=float)
-            rotvec = np.asarray(target.rotation if target.rotation else (0.0, 0.0, 0.0), dtype=float)
-            placement = pin.SE3(pin.exp3(s * rotvec) @ begin.rotation, begin.translation + s * offset)
-            poses[target.limb] = PoseReference(placement, np.concatenate([ds * offset, ds * rotvec]))
-            ends[target.limb] = pin.SE3(pin.exp3(rotvec) @ begin.rotation, begin.translation + offset)
+            rotvec = np.asarray(
+                target.rotation if target.rotation else (0.0, 0.0, 0.0), dtype=float
+            )
+            placement = pin.SE3(
+                pin.exp3(s * rotvec) @ begin.rotation, begin.translation + s * offset
+            )
+            poses[target.limb] = PoseReference(
+                placement, np.concatenate([ds * offset, ds * rotvec])
+            )
+            ends[target.limb] = pin.SE3(
+                pin.exp3(rotvec) @ begin.rotation, begin.translation + offset
+            )
         for foot in FEET:
             if foot not in poses:  # a free foot with no target holds its world pose
                 poses[foot] = PoseReference(start.limbs[foot], np.zeros(6))

@@ -48,7 +48,11 @@ def read_yaml(path: Path, error: type[InputError]) -> Any:
 
 
 def validate(
-    model: type[M], data: Any, path: Path, error: type[InputError], tags: frozenset[str] = frozenset()
+    model: type[M],
+    data: Any,
+    path: Path,
+    error: type[InputError],
+    tags: frozenset[str] = frozenset(),
 ) -> M:
     """Validate parsed YAML against `model`, raising `error` with the first bad field's path."""
     if not isinstance(data, dict):

@@ -15,15 +15,23 @@ import pinocchio as pin
 from pydantic import Discriminator, Field, Strict, Tag, model_validator
 
 from wbqp.errors import RobotConfigError, TaskFileError
-from wbqp.robot import FEET, LimbName, Robot, available_robots, config_path, load_robot, robots_dir
+from wbqp.robot import (
+    FEET,
+    FootName,
+    LimbName,
+    Robot,
+    available_robots,
+    config_path,
+    load_robot,
+    robots_dir,
+)
 from wbqp.schema import StrictModel, read_yaml, validate
 
 Num = Annotated[float, Strict()]
 PositiveNum = Annotated[float, Strict(), Field(gt=0)]
 NonNegativeNum = Annotated[float, Strict(), Field(ge=0)]
-Vec3 = tuple[Num, Num, Num]
+Vec3 = Annotated[list[Num], Field(min_length=3, max_length=3)]  # [x, y, z]
 Flag = Annotated[bool, Strict()]
-FootName = Literal["left_foot", "right_foot"]
 Support = Literal["double", "left", "right"]
 
 
@@ -58,12 +66,16 @@ class ComMotion(StrictModel):
 
 
 class BodyMotion(StrictModel):
-    rotation: Vec3 = (0.0, 0.0, 0.0)  # rotation vector [rad], world frame, from phase start
+    rotation: Vec3 = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0]
+    )  # rotation vector [rad], world frame, from phase start
 
 
 class Target(StrictModel):
     limb: LimbName
-    offset: Vec3 = (0.0, 0.0, 0.0)  # [m] world frame, from the limb frame at phase start
+    offset: Vec3 = Field(
+        default_factory=lambda: [0.0, 0.0, 0.0]
+    )  # [m] world, from the limb frame at phase start
     rotation: Vec3 | None = None  # rotation vector [rad], world frame; None: hold orientation
 
 
@@ -75,7 +87,7 @@ class MotionPhase(StrictModel):
     targets: list[Target] = Field(default_factory=list)
 
     def support_feet(self) -> tuple[FootName, ...]:
-        return {"double": FEET, "left": ("left_foot",), "right": ("right_foot",)}[self.support]  # type: ignore[return-value]
+        return {"double": FEET, "left": ("left_foot",), "right": ("right_foot",)}[self.support]
 
 
 class WalkConfig(StrictModel):
@@ -124,11 +136,18 @@ def load_task(path: str | Path) -> tuple[TaskFile, Robot]:
     path = Path(path)
     task = validate(TaskFile, read_yaml(path, TaskFileError), path, TaskFileError, PHASE_TAGS)
     if not config_path(task.robot).is_file():
-        raise TaskFileError(path, "robot", repr(task.robot), f"a robot config in {robots_dir()} ({', '.join(available_robots())})")
+        raise TaskFileError(
+            path,
+            "robot",
+            repr(task.robot),
+            f"a robot config in {robots_dir()} ({', '.join(available_robots())})",
+        )
     try:
         robot = load_robot(task.robot)
     except RobotConfigError as exc:
-        raise TaskFileError(path, "robot", repr(task.robot), f"a valid robot config ({exc})") from None
+        raise TaskFileError(
+            path, "robot", repr(task.robot), f"a valid robot config ({exc})"
+        ) from None
     check_against_robot(task, robot, path)
     if task.lock_joints:
         robot = load_robot(task.robot, tuple(task.lock_joints))
@@ -141,7 +160,12 @@ def check_against_robot(task: TaskFile, robot: Robot, path: Path) -> None:
     joints = [full.names[j] for j in range(2, full.njoints)]
     for i, name in enumerate(task.lock_joints):
         if name not in joints:
-            raise TaskFileError(path, f"lock_joints[{i}]", repr(name), f"a joint of {robot.urdf_path.name} (e.g. {', '.join(joints[:4])})")
+            raise TaskFileError(
+                path,
+                f"lock_joints[{i}]",
+                repr(name),
+                f"a joint of {robot.urdf_path.name} (e.g. {', '.join(joints[:4])})",
+            )
     locked = set(robot.locked_joints) | set(task.lock_joints)
     for p, phase in enumerate(task.phases):
         if not isinstance(phase, MotionPhase):
@@ -150,12 +174,24 @@ def check_against_robot(task: TaskFile, robot: Robot, path: Path) -> None:
         for t, target in enumerate(phase.targets):
             where = f"phases[{p}].targets[{t}].limb"
             if target.limb in phase.support_feet():
-                raise TaskFileError(path, where, repr(target.limb), f"a limb that is not a support foot in this phase (support: {phase.support})")
+                raise TaskFileError(
+                    path,
+                    where,
+                    repr(target.limb),
+                    f"a limb that is not a support foot in this phase (support: {phase.support})",
+                )
             if target.limb in seen:
-                raise TaskFileError(path, where, f"{target.limb!r} a second time", "each limb at most once per phase")
+                raise TaskFileError(
+                    path,
+                    where,
+                    f"{target.limb!r} a second time",
+                    "each limb at most once per phase",
+                )
             seen.add(target.limb)
             if all(j in locked for j in robot.limbs[target.limb].joint_names):
-                raise TaskFileError(path, where, repr(target.limb), "a limb with at least one unlocked joint")
+                raise TaskFileError(
+                    path, where, repr(target.limb), "a limb with at least one unlocked joint"
+                )
     _check_reach(task, robot, path)
 
 
@@ -185,6 +221,8 @@ def _check_reach(task: TaskFile, robot: Robot, path: Path) -> None:
             distance = float(np.linalg.norm(ends[target.limb] - roots[target.limb] - body_shift))
             if distance > limb.reach_m + REACH_SLACK_M:
                 raise TaskFileError(
-                    path, f"phases[{p}].targets[{t}].offset", f"{list(target.offset)} (the target lies {distance:.2f} m from {limb.joint_names[0]})",
+                    path,
+                    f"phases[{p}].targets[{t}].offset",
+                    f"{list(target.offset)}, {distance:.2f} m from {limb.joint_names[0]}",
                     f"a target within the {target.limb}'s reach of {limb.reach_m:.2f} m",
                 )

@@ -40,12 +40,16 @@ def pose_feedback_twist(
     return np.asarray(reference_twist + gain * error)
 
 
-def rotation_feedback(current: FloatArray, reference: FloatArray, reference_w: FloatArray, gain: float) -> FloatArray:
+def rotation_feedback(
+    current: FloatArray, reference: FloatArray, reference_w: FloatArray, gain: float
+) -> FloatArray:
     """w_d = w_ref + gain * log(R_ref R^T) (world frame) [rad/s]."""
     return np.asarray(reference_w + gain * pin.log3(reference @ current.T))
 
 
-def build_command(refs: References, kin: Kinematics, u: FloatArray, gain: float, dt: float) -> Command:
+def build_command(
+    refs: References, kin: Kinematics, u: FloatArray, gain: float, dt: float
+) -> Command:
     """The tick's `Command`: support feet other than the base limb are embedded with a
     deadbeat correction (gain 1/dt) of their drift; targets and held feet with `gain` [1/s]."""
     embedded: dict[LimbName, FloatArray] = {}

@@ -29,7 +29,9 @@ class ZmpMeter:
         self.dt = dt
         self.mass = robot.total_mass_kg
 
-    def at(self, q_prev: FloatArray, q: FloatArray, q_next: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def at(
+        self, q_prev: FloatArray, q: FloatArray, q_next: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
         """ZMP (2,) [m] and CoM acceleration (3,) [m/s^2] at the middle of three samples."""
         model, dt = self.model, self.dt
         v_before = pin.difference(model, q_prev, q) / dt
@@ -44,9 +46,15 @@ class ZmpMeter:
         """ZMP (T, 2) of a configuration sequence; at rest before the first sample, at constant
         velocity after the last."""
         before = qs[0]
-        after = pin.integrate(self.model, qs[-1], pin.difference(self.model, qs[-2], qs[-1])) if len(qs) > 1 else qs[-1]
+        after = (
+            pin.integrate(self.model, qs[-1], pin.difference(self.model, qs[-2], qs[-1]))
+            if len(qs) > 1
+            else qs[-1]
+        )
         padded = [before, *qs, after]
-        return np.array([self.at(padded[k], padded[k + 1], padded[k + 2])[0] for k in range(len(qs))])
+        return np.array(
+            [self.at(padded[k], padded[k + 1], padded[k + 2])[0] for k in range(len(qs))]
+        )
 
 
 def zmp_from_momentum_rate(c: FloatArray, f: FloatArray, dL: FloatArray, mass: float) -> FloatArray:

@@ -9,9 +9,10 @@ Discrete time. The ZMP feeds through the CoM acceleration, p = c - c''/w_n^2 (Eq
 c'' is the change of u itself, so using the ZMP measured one tick late closes an explicit
 loop of gain k_p / (w_n^2 dt) (18 for Talos at 200 Hz and k_p = 1): unstable. The law is
 therefore solved for the ZMP of the current tick, predicted from the last measurement p_{k-1}
-by the change of CoM acceleration the command makes,
+by the CoM's move since then and the change of CoM acceleration the command makes,
 
-    p_k(u) = p_{k-1} - (c''_k(u) - c''_{k-1}) / w_n^2,    c''_k(u) = (u - u_{k-1}) / dt,
+    p_k(u) = p_{k-1} + (c_k - c_{k-1}) - (c''_k(u) - c''_{k-1}) / w_n^2,
+    c''_k(u) = (u - u_{k-1}) / dt,
 
 and Eq. (30) with p = p_k(u) is linear in u. For a point mass this is Eq. (30) exactly (the
 implicit Euler step of its continuous-time loop); the multibody parts of the ZMP enter
@@ -33,6 +34,7 @@ class PostureController:
     kc: float  # CoM gain k_c [1/s]
     dt: float  # control period [s]
     u_prev: FloatArray = field(default_factory=lambda: np.zeros(3))  # u_{k-1} [m/s]
+    c_prev: FloatArray | None = None  # c_{k-1} [m]
 
     def command(
         self,
@@ -50,7 +52,8 @@ class PostureController:
         u = c_d_dot + self.kc * e_c
         beta = self.kp / (omega_n2 * self.dt)
         # u = c_d' + k_c e_c - k_p (p_d - p_k(u)), solved for u (module docstring)
-        p_free = p_prev + (c_ddot_prev[:2] + self.u_prev[:2] / self.dt) / omega_n2
+        moved = c[:2] - (self.c_prev[:2] if self.c_prev is not None else c[:2])
+        p_free = p_prev + moved + (c_ddot_prev[:2] + self.u_prev[:2] / self.dt) / omega_n2
         u[:2] = (u[:2] - self.kp * (p_d - p_free)) / (1.0 + beta)
-        self.u_prev = u
+        self.u_prev, self.c_prev = u, c.copy()
         return np.asarray(u)

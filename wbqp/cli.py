@@ -1,0 +1,160 @@
+"""The `wbqp` command. Typed errors become one line on stderr: exit 2 for bad input."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from wbqp.errors import InputError, WbqpError
+from wbqp.record import Measures, summary, write_json, write_npz
+from wbqp.run import SOLVERS, RunRecord, run
+from wbqp.taskfile import load_task
+
+out = Console()
+err = Console(stderr=True)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="wbqp")
+def app() -> None:
+    """Whole-body balance control of humanoid robots: the CoM Jacobian with fully specified
+    embedded motions, and a strict-priority QP with joint limits."""
+
+
+task_argument = click.argument("task", type=click.Path(path_type=Path))
+
+
+def _progress(enabled: bool) -> Any:
+    """A rich progress bar on a terminal, nothing otherwise."""
+    if not (enabled and sys.stdout.isatty()):
+        return None
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TimeRemainingColumn(),
+        console=out,
+        transient=True,
+    )
+
+
+def execute(
+    task_path: Path, solver: str, show_progress: bool = True
+) -> tuple[RunRecord, Measures, dict[str, Any]]:
+    task, robot = load_task(task_path)
+    bar = _progress(show_progress)
+    if bar is None:
+        rec = run(task, robot, solver)
+    else:
+        with bar:
+            job = bar.add_task(f"{solver} {task_path.name}", total=None)
+            rec = run(
+                task, robot, solver, progress=lambda k, n: bar.update(job, completed=k, total=n)
+            )
+    measures = Measures(rec)
+    return rec, measures, summary(rec, measures)
+
+
+SUMMARY_ROWS = (
+    ("ticks", "ticks", "{:d}"),
+    ("tick median / p95 \\[us]", ("tick_us_median", "tick_us_p95"), "{:.1f} / {:.1f}"),
+    ("max CoM error \\[mm]", "max_com_error_m", "{:.3f}", 1e3),
+    ("max support drift \\[mm]", "max_support_drift_m", "{:.2e}", 1e3),
+    (
+        "max / final target error \\[mm]",
+        ("max_target_error_m", "final_target_error_m"),
+        "{:.3f} / {:.3f}",
+        1e3,
+    ),
+    ("max joint limit violation \\[rad]", "max_joint_limit_violation_rad", "{:.2e}"),
+    ("max velocity ratio", "max_velocity_ratio", "{:.3f}"),
+    ("min ZMP margin \\[mm]", "min_zmp_margin_m", "{:.1f}", 1e3),
+    ("failures", "failures", "{:d}"),
+)
+
+
+def _cell(s: dict[str, Any], keys: str | tuple[str, ...], fmt: str, scale: float = 1.0) -> str:
+    names = (keys,) if isinstance(keys, str) else keys
+    values = [s[k] * scale if isinstance(s[k], float) else s[k] for k in names]
+    return fmt.format(*values)
+
+
+def summary_table(summaries: dict[str, dict[str, Any]], title: str) -> Table:
+    table = Table(title=title)
+    table.add_column("")
+    for name in summaries:
+        table.add_column(name, justify="right")
+    for label, keys, fmt, *scale in SUMMARY_ROWS:
+        table.add_row(label, *(_cell(s, keys, fmt, *scale) for s in summaries.values()))
+    return table
+
+
+@app.command("run")
+@task_argument
+@click.option(
+    "--solver", type=click.Choice(SOLVERS), default="fsem", show_default=True, help="resolution"
+)
+@click.option("--out", "out_path", type=click.Path(path_type=Path), help="write the run (npz)")
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(path_type=Path),
+    help="write the summary (JSON; - for stdout)",
+)
+@click.option("--quiet", is_flag=True, help="no summary table")
+def run_command(
+    task: Path, solver: str, out_path: Path | None, json_path: Path | None, quiet: bool
+) -> None:
+    """Run TASK with one solver; write the npz and JSON of docs/run-output.md."""
+    rec, measures, s = execute(task, solver, not quiet)
+    if out_path is not None:
+        write_npz(out_path, rec, measures)
+    write_json(json_path, s)
+    if not quiet:
+        out.print(summary_table({solver: s}, f"{task.name} on {s['robot']}"))
+        for name, residual in s["unmet_tasks"].items():
+            out.print(f"[yellow]not met:[/] {name} (largest residual {residual:.3g})")
+    if rec.aborted:
+        err.print(
+            f"wbqp: the run stopped at tick {rec.ticks_done}: the solver produced non-finite rates"
+        )
+        raise click.exceptions.Exit(1)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    try:
+        app.main(args=argv, prog_name="wbqp", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.ClickException as exc:
+        exc.show()
+        return exc.exit_code
+    except click.exceptions.Abort:
+        return 130
+    except InputError as exc:
+        print(f"wbqp: {exc}", file=sys.stderr)
+        return 2
+    except WbqpError as exc:
+        print(f"wbqp: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: say so in one line unless asked for the traceback
+        if os.environ.get("WBQP_DEBUG"):
+            raise
+        print(
+            f"wbqp: internal error: {type(exc).__name__}: {exc} (WBQP_DEBUG=1 shows the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
