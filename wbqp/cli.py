@@ -96,6 +96,18 @@ def summary_table(summaries: dict[str, dict[str, Any]], title: str) -> Table:
     return table
 
 
+def report_unmet(s: dict[str, Any]) -> None:
+    """Say which tasks were not met, by how much, and which limits were active."""
+    for name, info in s["unmet_tasks"].items():
+        out.print(
+            f"[yellow]not met[/] ({s['solver']}): {name}, largest velocity residual "
+            f"{info['max_residual']:.3g} (m/s or rad/s) over {info['ticks']} ticks"
+        )
+    if s["active_limits"]:
+        joints = ", ".join(f"{j} ({n} ticks)" for j, n in s["active_limits"].items())
+        out.print(f"[yellow]limits reached[/] ({s['solver']}): {joints}")
+
+
 @app.command("run")
 @task_argument
 @click.option(
@@ -119,13 +131,45 @@ def run_command(
     write_json(json_path, s)
     if not quiet:
         out.print(summary_table({solver: s}, f"{task.name} on {s['robot']}"))
-        for name, residual in s["unmet_tasks"].items():
-            out.print(f"[yellow]not met:[/] {name} (largest residual {residual:.3g})")
+        report_unmet(s)
     if rec.aborted:
         err.print(
             f"wbqp: the run stopped at tick {rec.ticks_done}: the solver produced non-finite rates"
         )
         raise click.exceptions.Exit(1)
+
+
+@app.command("compare")
+@task_argument
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(path_type=Path),
+    help="write {solver: summary} (JSON; - for stdout)",
+)
+@click.option(
+    "--plots", "plots_dir", type=click.Path(path_type=Path), help="write PNG plots into this folder"
+)
+@click.option("--quiet", is_flag=True, help="no table")
+def compare_command(
+    task: Path, json_path: Path | None, plots_dir: Path | None, quiet: bool
+) -> None:
+    """Run TASK with qp, fsem and placo; print one table, a row per solver."""
+    summaries: dict[str, dict[str, Any]] = {}
+    records = {}
+    for solver in SOLVERS:
+        rec, measures, s = execute(task, solver, not quiet)
+        summaries[solver] = s
+        records[solver] = (rec, measures)
+    write_json(json_path, summaries)
+    if plots_dir is not None:
+        from wbqp.viz.plots import compare_plots
+
+        compare_plots(records, plots_dir)
+    if not quiet:
+        out.print(summary_table(summaries, f"{task.name} on {summaries['qp']['robot']}"))
+        for s in summaries.values():
+            report_unmet(s)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -82,6 +82,14 @@ class Kinematics:
         """Whole-body CoM Jacobian (3 x nv), c' = Jcom v."""
         return np.asarray(self.data.Jcom)
 
+    def base_limb_body_map(self, base: LimbName) -> FloatArray:
+        """Eq. (16) with x_1' = 0 as a matrix (6 x n_1): v[:6] = B q_1', the free-flyer
+        velocity that keeps the base limb's end frame still while its joints move."""
+        J_1 = self.J(base)
+        x_o = -motion_transform(self.r(base) - self.r_o) @ J_1
+        R_T = self.R_o.T
+        return np.vstack([R_T @ x_o[:3], R_T @ x_o[3:]])
+
     def body_twist_to_v(self, x_o_dot: FloatArray) -> FloatArray:
         """World twist [r_o'; w_o] of the body -> pinocchio's free-flyer velocity v[:6]."""
         R = self.R_o

@@ -13,13 +13,14 @@ SIGMA_SAFE = 0.01
 LAMBDA_MAX = 0.03
 
 
-def damped_pinv(
-    J: FloatArray, sigma_safe: float = SIGMA_SAFE, lambda_max: float = LAMBDA_MAX
-) -> FloatArray:
-    """J^+ with singularity-robust damping: lambda^2 = (1 - (s_min / sigma_safe)^2) lambda_max^2
-    when s_min < sigma_safe, else 0, so away from singularities it is the exact Moore-Penrose
-    pseudoinverse."""
+def singular_damping(s_min: float) -> float:
+    """lambda^2 = (1 - (s_min / SIGMA_SAFE)^2) LAMBDA_MAX^2 when s_min < SIGMA_SAFE, else 0."""
+    return 0.0 if s_min >= SIGMA_SAFE else (1.0 - (s_min / SIGMA_SAFE) ** 2) * LAMBDA_MAX**2
+
+
+def damped_pinv(J: FloatArray) -> FloatArray:
+    """J^+ with singularity-robust damping (`singular_damping` of its smallest singular
+    value): away from singularities it is the exact Moore-Penrose pseudoinverse."""
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    s_min = s[-1]
-    lam2 = 0.0 if s_min >= sigma_safe else (1.0 - (s_min / sigma_safe) ** 2) * lambda_max**2
+    lam2 = singular_damping(float(s[-1]))
     return np.asarray((Vt.T * (s / (s * s + lam2))) @ U.T)

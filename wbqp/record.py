@@ -108,7 +108,12 @@ def summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
         "max_phase_end_com_error_m": com_end,
         "max_zmp_error_m": float(np.max(np.linalg.norm(m.zmp - rec.zmp_ref, axis=1))),
         "aborted": bool(rec.aborted),
-        "unmet_tasks": {name: float(r) for name, r in rec.unmet.items()},
+        "unmet_tasks": {
+            name: {"max_residual": float(r), "ticks": rec.unmet_ticks[name]}
+            for name, r in rec.unmet.items()
+        },
+        "active_limits": dict(sorted(rec.active_limits.items())),
+        "cascade_ticks": rec.cascade_ticks,
     }
 
 

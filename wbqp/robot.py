@@ -378,10 +378,13 @@ class Robot:
         out[..., self._full_q_idx] = q[..., self._red_q_idx]
         return out
 
-    @property
-    def joint_idx_q(self) -> IntArray:
-        """Configuration entries of the actuated (unlocked) joints in the reduced model."""
-        return np.arange(7, self.model.nq)
+    def velocity_index_in_full(self) -> IntArray:
+        """For each entry of the reduced velocity vector, its index in the URDF model's."""
+        full, model = self.full_model, self.model
+        idx = list(range(6))
+        for j in range(2, model.njoints):
+            idx.append(full.idx_vs[full.getJointId(model.names[j])])
+        return np.array(idx, dtype=np.intp)
 
 
 def load_robot(name: str, extra_locked: tuple[str, ...] = ()) -> Robot:

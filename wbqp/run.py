@@ -28,6 +28,7 @@ from wbqp.robot import FEET, LIMBS, FloatArray, Robot
 from wbqp.scenario import GRAVITY, Scenario
 from wbqp.solvers import Solver
 from wbqp.solvers.fsem import FsemSolver
+from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile
 from wbqp.tasks import build_command
 from wbqp.zmp import ZmpMeter
@@ -38,7 +39,21 @@ SOLVERS = ("qp", "fsem", "placo")
 def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
     if name == "fsem":
         return FsemSolver(robot)
-    raise InputError(None, "--solver", repr(name), "fsem (qp and placo land with the QP issue)")
+    if name == "qp":
+        return QpSolver(
+            robot,
+            backend=task.qp.backend,
+            position_limits=task.limits.position,
+            velocity_limits=task.limits.velocity,
+            posture_gain=task.qp.posture_gain,
+            unconstrained_first=task.qp.unconstrained_first,
+            warm_start=task.qp.warm_start,
+        )
+    if name == "placo":
+        from wbqp.solvers.placo_peer import PlacoSolver
+
+        return PlacoSolver(robot, task)
+    raise InputError(None, "--solver", repr(name), " | ".join(SOLVERS))
 
 
 @dataclass
@@ -58,6 +73,9 @@ class RunRecord:
     failures: int = 0
     aborted: bool = False
     unmet: dict[str, float] = field(default_factory=dict)  # task -> largest residual seen
+    unmet_ticks: dict[str, int] = field(default_factory=dict)  # task -> ticks it was not met
+    active_limits: dict[str, int] = field(default_factory=dict)  # joint -> ticks on a limit
+    cascade_ticks: int = 0  # ticks where the QP cascade ran
     target_goals: dict[int, dict[int, FloatArray]] = field(
         default_factory=dict
     )  # phase -> limb -> end
@@ -70,10 +88,11 @@ def run(
     robot: Robot,
     solver_name: str,
     progress: Callable[[int, int], None] | None = None,
+    solver: Solver | None = None,
 ) -> RunRecord:
-    """Run `task` with solver `solver_name`; see the module docstring."""
+    """Run `task` with solver `solver_name` (or the given `solver`); see the module docstring."""
     scenario = Scenario(task, robot)
-    solver = make_solver(solver_name, robot, task)
+    solver = solver or make_solver(solver_name, robot, task)
     kin = Kinematics(robot)
     meter = ZmpMeter(robot, task.dt)
     controller = PostureController(task.controller.kp, task.controller.kc, task.dt)
@@ -94,7 +113,7 @@ def run(
     )
     q = robot.q_nominal.copy()
     rec.q[0] = q
-    v_safe = np.zeros(model.nv)
+    v_hold = np.zeros(model.nv)
     for k in range(T):
         start = time.perf_counter()
         kin.update(q)
@@ -128,11 +147,13 @@ def run(
         v = sol.v
         if not sol.ok or not np.all(np.isfinite(v)):
             rec.failures += 1
-            v = v_safe
-        else:
-            v_safe = v
+            v = v_hold  # the robot holds still for this tick: limits and contacts are kept
         for name, residual in sol.unmet.items():
             rec.unmet[name] = max(rec.unmet.get(name, 0.0), residual)
+            rec.unmet_ticks[name] = rec.unmet_ticks.get(name, 0) + 1
+        rec.cascade_ticks += sol.cascade
+        for joint in sol.active:
+            rec.active_limits[joint] = rec.active_limits.get(joint, 0) + 1
         q_next = pin.integrate(model, q, v * dt)
         q_next = reanchor(
             model,

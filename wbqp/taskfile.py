@@ -48,6 +48,15 @@ class LimitsConfig(StrictModel):
     velocity: Flag = True
 
 
+class QpConfig(StrictModel):
+    """Addition: the QP resolution (docs/qp.md)."""
+
+    backend: Annotated[str, Strict()] = "proxsuite"  # proxsuite | a qpsolvers solver name
+    posture_gain: NonNegativeNum = 1.0  # pull towards the nominal posture, lowest level [1/s]
+    unconstrained_first: Flag = True  # exact shortcut when no limit would be crossed
+    warm_start: Flag = False  # proxsuite: start from the previous tick's result
+
+
 class DisturbanceConfig(StrictModel):
     amplitude: NonNegativeNum = 0.0  # bound on |eps| [m/s]
     rate: NonNegativeNum = 0.0  # bound on |d eps/dt| [m/s^2]
@@ -123,6 +132,7 @@ class TaskFile(StrictModel):
     controller: ControllerConfig = ControllerConfig()
     limits: LimitsConfig = LimitsConfig()
     disturbance: DisturbanceConfig = DisturbanceConfig()
+    qp: QpConfig = QpConfig()
     phases: list[Phase] = Field(min_length=1)
 
     @property
@@ -157,6 +167,12 @@ def load_task(path: str | Path) -> tuple[TaskFile, Robot]:
 def check_against_robot(task: TaskFile, robot: Robot, path: Path) -> None:
     """Names, support/target conflicts and reach, which need the robot's URDF."""
     full = robot.full_model
+    from wbqp.solvers.backends import available_backends
+
+    if task.qp.backend not in available_backends():
+        raise TaskFileError(
+            path, "qp.backend", repr(task.qp.backend), f"one of {', '.join(available_backends())}"
+        )
     joints = [full.names[j] for j in range(2, full.njoints)]
     for i, name in enumerate(task.lock_joints):
         if name not in joints:

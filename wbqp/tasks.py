@@ -30,21 +30,36 @@ class Command:
     names: dict[LimbName, str] = field(default_factory=dict)  # what each embedded twist is for
 
 
+MAX_FEEDBACK = (0.5, 2.0)  # saturation of the feedback term [m/s], [rad/s]
+
+
+def _saturate(v: FloatArray, limit: float) -> FloatArray:
+    norm = float(np.linalg.norm(v))
+    return v if norm <= limit else v * (limit / norm)
+
+
 def pose_feedback_twist(
     current: pin.SE3, reference: pin.SE3, reference_twist: FloatArray, gain: float
 ) -> FloatArray:
-    """x_d' = x_ref' + gain * [p_ref - p; log(R_ref R^T)] (world frame) [m/s, rad/s]."""
-    error = np.empty(6)
-    error[:3] = reference.translation - current.translation
-    error[3:] = pin.log3(reference.rotation @ current.rotation.T)
-    return np.asarray(reference_twist + gain * error)
+    """x_d' = x_ref' + sat(gain * [p_ref - p; log(R_ref R^T)]) (world frame) [m/s, rad/s].
+
+    The feedback saturates at MAX_FEEDBACK, far above what tracking errors of a reachable
+    target ask for, so an unreachable one is pushed towards steadily, not at any speed."""
+    twist = np.array(reference_twist, dtype=float)
+    twist[:3] += _saturate(gain * (reference.translation - current.translation), MAX_FEEDBACK[0])
+    twist[3:] += _saturate(
+        gain * pin.log3(reference.rotation @ current.rotation.T), MAX_FEEDBACK[1]
+    )
+    return twist
 
 
 def rotation_feedback(
     current: FloatArray, reference: FloatArray, reference_w: FloatArray, gain: float
 ) -> FloatArray:
-    """w_d = w_ref + gain * log(R_ref R^T) (world frame) [rad/s]."""
-    return np.asarray(reference_w + gain * pin.log3(reference @ current.T))
+    """w_d = w_ref + sat(gain * log(R_ref R^T)) (world frame) [rad/s]."""
+    return np.asarray(
+        reference_w + _saturate(gain * pin.log3(reference @ current.T), MAX_FEEDBACK[1])
+    )
 
 
 def build_command(

@@ -18,6 +18,8 @@ class Solution:
     ok: bool = True
     message: str = ""
     unmet: dict[str, float] = field(default_factory=dict)  # task name -> residual norm
+    active: list[str] = field(default_factory=list)  # joints whose rate sits on a limit
+    cascade: bool = False  # the QP cascade ran (the bounds mattered)
 
 
 class Solver(Protocol):

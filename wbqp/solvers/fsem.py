@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbqp.kinematics import Kinematics, motion_transform, skew
+from wbqp.kinematics import Kinematics, skew
 from wbqp.linalg import damped_pinv
 from wbqp.robot import Robot
 from wbqp.solvers import Solution
@@ -55,6 +55,5 @@ class FsemSolver:
         J1_q1 = J_1 @ q1_dot
         for limb, J_plus, X_i1, x_d in embedded:
             v[kin.limbs[limb].idx_v] = J_plus @ (x_d + X_i1 @ J1_q1)  # Eq. (24)
-        x_o = motion_transform(kin.r(base) - kin.r_o) @ (-J1_q1)  # Eq. (16), x_1' = 0
-        v[:6] = kin.body_twist_to_v(x_o)
+        v[:6] = kin.base_limb_body_map(base) @ q1_dot  # Eq. (16), x_1' = 0
         return Solution(v)

@@ -1,0 +1,216 @@
+"""The strict-priority QP: equal to FSEM where it must be, limits never crossed, priorities
+strict, backends in agreement."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wbqp.cli import main
+from wbqp.kinematics import Kinematics
+from wbqp.record import Measures, summary
+from wbqp.robot import Robot
+from wbqp.run import run
+from wbqp.solvers import Solution
+from wbqp.solvers.backends import available_backends
+from wbqp.solvers.fsem import FsemSolver
+from wbqp.solvers.qp import QpSolver, lexicographic_lstsq
+from wbqp.taskfile import load_task
+from wbqp.tasks import Command
+
+from .conftest import TASKS, write_task
+
+SQUARE = """\
+name: square
+robot: {robot}
+dt: 0.005
+phases:
+  - duration: 1.0
+    support: double
+    com: {{offset: [0.02, -0.03, -0.04]}}
+    body: {{rotation: [0.0, 0.05, 0.1]}}
+  - duration: 1.0
+    support: double
+    com: {{offset: [-0.02, 0.03, 0.02]}}
+"""
+
+FAR = """\
+name: far
+robot: talos
+dt: 0.005
+phases:
+  - duration: 1.5
+    support: double
+    targets:
+      - {limb: left_hand, offset: [0.55, 0.0, 0.1]}
+  - duration: 0.5
+    support: double
+"""
+
+
+class Both:
+    """Solves each tick with FSEM and the QP, checks them against each other and against
+    every task, and moves the robot with `lead`'s rates."""
+
+    name = "both"
+
+    def __init__(self, robot: Robot, lead: str, **qp_options: object) -> None:
+        self.fsem = FsemSolver(robot)
+        self.qp = QpSolver(robot, **qp_options)  # type: ignore[arg-type]
+        self.lead = lead
+        self.rate_gap = 0.0
+        self.task_gap = 0.0
+
+    def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
+        a, b = self.fsem.solve(kin, cmd, dt), self.qp.solve(kin, cmd, dt)
+        self.rate_gap = max(self.rate_gap, float(np.max(np.abs(a.v - b.v))))
+        for v in (a.v, b.v):
+            gaps = [
+                np.abs(kin.Jcom @ v - cmd.com_velocity).max(),
+                np.abs(kin.R_o @ v[3:6] - cmd.body_angular_velocity).max(),
+            ]
+            gaps.append(np.abs(kin.frame_jacobian(cmd.base_limb) @ v).max())
+            gaps += [
+                np.abs(kin.frame_jacobian(limb) @ v - x).max() for limb, x in cmd.embedded.items()
+            ]
+            gaps += [np.abs(v[kin.limbs[limb].idx_v]).max() for limb in cmd.still]
+            self.task_gap = max(self.task_gap, max(gaps))
+        return a if self.lead == "fsem" else b
+
+
+@pytest.mark.parametrize("robot_name", ["talos", "g1"])
+@pytest.mark.parametrize("shortcut", [True, False], ids=["shortcut", "cascade"])
+def test_qp_equals_fsem_on_a_square_task(tmp_path: Path, robot_name: str, shortcut: bool) -> None:
+    """Only the CoM, the body and the feet move, the hands are held: no redundancy, no active
+    limit. The QP's rates are FSEM's at every tick."""
+    task, robot = load_task(write_task(tmp_path, SQUARE.format(robot=robot_name)))
+    both = Both(robot, "qp", unconstrained_first=shortcut)
+    rec = run(task, robot, "qp", solver=both)
+    assert rec.failures == 0 and rec.cascade_ticks == (0 if shortcut else len(rec.q) - 1)
+    assert both.rate_gap < (1e-8 if shortcut else 1e-6)
+    assert both.task_gap < (1e-9 if shortcut else 1e-7)
+
+
+def test_with_redundancy_both_meet_every_task() -> None:
+    task, robot = load_task(TASKS / "stretch_arms.yaml")
+    both = Both(robot, "qp")
+    run(task, robot, "qp", solver=both)
+    assert both.task_gap < 1e-9
+    assert (
+        both.rate_gap > 1e-6
+    )  # the arms' redundancy is resolved differently (posture vs min-norm)
+
+
+@pytest.fixture(scope="module")
+def far_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, object], list[Solution]]:
+    path = write_task(tmp_path_factory.mktemp("far"), FAR)
+    task, robot = load_task(path)
+    solutions: list[Solution] = []
+
+    class Spy(QpSolver):
+        def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
+            sol = super().solve(kin, cmd, dt)
+            solutions.append(sol)
+            return sol
+
+    rec = run(task, robot, "qp", solver=Spy(robot))
+    return summary(rec, Measures(rec)), solutions
+
+
+def test_unreachable_target_keeps_limits_contacts_and_balance(
+    far_run: tuple[dict[str, object], list[Solution]],
+) -> None:
+    s, _ = far_run
+    assert s["failures"] == 0
+    assert s["max_joint_limit_violation_rad"] <= 1e-9
+    assert s["max_velocity_ratio"] <= 1.0 + 1e-9
+    assert s["max_support_drift_m"] < 1e-6
+    assert s["max_com_error_m"] < 3e-3
+    assert s["min_zmp_margin_m"] > 0.0
+    assert s["final_target_error_m"] > 0.1  # out of reach, and reported so
+    assert "target left_hand" in s["unmet_tasks"]  # type: ignore[operator]
+    assert s["active_limits"]
+
+
+def test_priority_balance_at_solver_precision_while_the_hand_takes_the_rest(
+    far_run: tuple[dict[str, object], list[Solution]],
+) -> None:
+    _, solutions = far_run
+    unmet_hand = [sol for sol in solutions if "target left_hand" in sol.unmet]
+    assert len(unmet_hand) > 50
+    for sol in solutions:
+        assert not {"com", "body orientation", "contact right_foot", "still right_hand"} & set(
+            sol.unmet
+        )
+
+
+def test_unreachable_task_exits_0_and_names_what_was_not_met(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write_task(tmp_path, FAR)
+    assert main(["run", str(path), "--solver", "qp"]) == 0
+    out = capsys.readouterr().out
+    assert "not met (qp): target left_hand" in out and "limits reached" in out
+
+
+def test_position_limit_is_reached_not_crossed(talos: Robot) -> None:
+    """A joint driven at its stop arrives at it (braking) and stays within it to rounding."""
+    from wbqp.limits import JointLimits
+
+    limits = JointLimits(talos)
+    q = talos.q_nominal.copy()
+    i = talos.model.getJointId("arm_left_4_joint")
+    k = talos.model.idx_qs[i] - 7
+    dt = 0.005
+    for _ in range(400):
+        ub = limits.bounds(q, dt)[1]
+        q[7 + k] += ub[k] * dt  # always push up at the bound
+        assert q[7 + k] <= limits.q_max[k]
+    assert limits.q_max[k] - q[7 + k] < 1e-6
+
+
+def _problems(robot: Robot) -> list[tuple[object, ...]]:
+    """Cascade problems from the out-of-reach task, where limits bind."""
+    task, _ = load_task(write_task(Path(__import__("tempfile").mkdtemp()), FAR))
+    problems = []
+
+    class Capture(QpSolver):
+        def _cascade(self, levels, damping, lb, ub):  # type: ignore[no-untyped-def]
+            problems.append((levels, damping, lb.copy(), ub.copy()))
+            return super()._cascade(levels, damping, lb, ub)
+
+    run(task, robot, "qp", solver=Capture(robot))
+    return problems[::6]
+
+
+@pytest.mark.parametrize("backend", [b for b in available_backends() if b != "daqp"])
+def test_every_backend_gives_the_same_rates(talos: Robot, backend: str) -> None:
+    problems = _problems(talos)
+    assert len(problems) >= 5
+    reference = QpSolver(talos, backend="daqp")
+    other = QpSolver(talos, backend=backend)
+    tol = 1e-3 if backend == "clarabel" else 1e-6  # interior point, see backends.py
+    for problem in problems:
+        x_ref = reference._cascade(*problem)  # type: ignore[arg-type]
+        x = other._cascade(*problem)  # type: ignore[arg-type]
+        assert x_ref is not None and x is not None
+        assert np.max(np.abs(x - x_ref)) < tol
+
+
+def test_lexicographic_lstsq_is_strict(talos: Robot) -> None:
+    """Conflicting levels: the first is met exactly, the second in least squares in what is left."""
+    from wbqp.stack import Level
+
+    rng = np.random.default_rng(3)
+    n = 10
+    A1, b1 = rng.normal(size=(6, n)), rng.normal(size=6)
+    A2, b2 = rng.normal(size=(8, n)), rng.normal(size=8)
+    x, damping = lexicographic_lstsq([Level("1", A1, b1), Level("2", A2, b2)], n)
+    assert np.allclose(A1 @ x, b1, atol=1e-12) and damping == [0.0, 0.0]
+    # the second level's least squares over the first's solution set, by brute force
+    x0 = np.linalg.lstsq(A1, b1, rcond=None)[0]
+    Z = np.linalg.svd(A1)[2][6:].T
+    y = np.linalg.lstsq(A2 @ Z, b2 - A2 @ x0, rcond=None)[0]
+    assert np.allclose(x, x0 + Z @ y, atol=1e-10)

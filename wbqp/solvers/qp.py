@@ -1,0 +1,136 @@
+"""The strict-priority QP: the stack of wbqp.stack solved level by level with joint limits.
+
+Cascade (lexicographic least squares with bounds): level k solves
+
+    min ||A_k x - b_k||^2   s.t.  A_j x = A_j x_j*  (j < k),   lb <= x <= ub,
+
+so a lower level never degrades a higher one; a feasible level is met exactly (A_j x = b_j),
+an infeasible one in the least-squares sense, and the levels below do what they still can.
+The last level (posture, A = I) makes the solution unique. Every level's problem is feasible
+by construction (the level above's solution satisfies it), so when a backend fails on level
+k > 0 the solution of level k - 1 is kept: it honours every higher level and the limits.
+
+Shortcut (exact): the same hierarchy without bounds is solved first by nullspace
+projections. If its solution is inside the bounds it is the cascade's solution too (each
+level's bounded optimum can be no better than the unbounded one, and that one is
+feasible), and no QP is needed; otherwise the cascade runs on the backend. Set
+`qp.unconstrained_first: false` to always run the cascade.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wbqp.kinematics import Kinematics
+from wbqp.limits import JointLimits
+from wbqp.linalg import singular_damping
+from wbqp.robot import FloatArray, Robot
+from wbqp.solvers import Solution
+from wbqp.solvers.backends import Backend, make_backend
+from wbqp.stack import Level, StackBuilder
+from wbqp.tasks import Command
+
+MET = 1e-7  # a level whose residual norm is below this is met exactly
+RANK_TOL = 1e-9  # relative singular-value cut of the nullspace projections
+
+
+def lexicographic_lstsq(levels: list[Level], n: int) -> tuple[FloatArray, list[float]]:
+    """The strict-priority least-squares solution without bounds (nullspace projections), and
+    each level's damping lambda^2: the rule of `damped_pinv` applied to the level's singular
+    values in what the levels above leave free, zero away from singularities."""
+    x = np.zeros(n)
+    Z = np.eye(n)  # orthonormal basis of what the levels so far leave free
+    damping = []
+    for level in levels:
+        if Z.shape[1] == 0:
+            damping.append(0.0)
+            continue
+        M = level.A @ Z
+        U, s, Vt = np.linalg.svd(M, full_matrices=True)
+        rank = int(np.sum(s > RANK_TOL * max(1.0, s[0] if len(s) else 0.0)))
+        lam2 = singular_damping(float(s[rank - 1])) if rank else 0.0
+        damping.append(lam2)
+        s = s[:rank]
+        residual = level.b - level.A @ x
+        x = x + Z @ (Vt[:rank].T @ ((U[:, :rank].T @ residual) * (s / (s * s + lam2))))
+        Z = Z @ Vt[rank:].T
+    return x, damping
+
+
+class QpSolver:
+    name = "qp"
+
+    def __init__(
+        self,
+        robot: Robot,
+        backend: str = "proxsuite",
+        position_limits: bool = True,
+        velocity_limits: bool = True,
+        posture_gain: float = 1.0,
+        unconstrained_first: bool = True,
+        warm_start: bool = False,
+        regularization: float = 1e-10,
+    ) -> None:
+        self.robot = robot
+        self.backend: Backend = make_backend(backend, warm_start)
+        self.limits = JointLimits(robot, position_limits, velocity_limits)
+        self.posture_gain = posture_gain
+        self.unconstrained_first = unconstrained_first
+        self.regularization = regularization
+        self._stack: StackBuilder | None = None
+
+    def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
+        if self._stack is None or self._stack.kin is not kin:
+            self._stack = StackBuilder(kin, self.posture_gain)
+        stack = self._stack
+        levels = stack.build(cmd)
+        lb, ub = self.limits.bounds(kin.q, dt)
+        x: FloatArray | None
+        cascade = False
+        x, damping = lexicographic_lstsq(levels, stack.n)
+        if not self.unconstrained_first or np.any(x < lb - 1e-12) or np.any(x > ub + 1e-12):
+            cascade = True
+            x = self._cascade(levels, damping, lb, ub)
+            if x is None:
+                return Solution(
+                    np.zeros(kin.model.nv),
+                    ok=False,
+                    message=f"{self.backend.name} found no solution",
+                )
+        np.clip(x, lb, ub, out=x)  # solver tolerance must not cross a limit
+        unmet = {}
+        for level in levels[:-1]:
+            r = level.A @ x - level.b
+            for label, rows in level.tasks:
+                norm = float(np.linalg.norm(r[rows]))
+                if norm > MET:
+                    unmet[label] = norm
+        return Solution(
+            stack.velocity(x), unmet=unmet, active=self.limits.active(x), cascade=cascade
+        )
+
+    def _cascade(
+        self, levels: list[Level], damping: list[float], lb: FloatArray, ub: FloatArray
+    ) -> FloatArray | None:
+        """Level k: min ||A_k x - b_k||^2 + lambda_k^2 ||x - x_{k-1}*||^2 under the levels above."""
+        n = levels[0].A.shape[1]
+        eq_A: list[FloatArray] = []
+        eq_b: list[FloatArray] = []
+        x: FloatArray | None = None
+        for k, level in enumerate(levels):
+            lam2 = damping[k] + self.regularization
+            H = level.A.T @ level.A + lam2 * np.eye(n)
+            g = -level.A.T @ level.b
+            if x is not None:
+                g -= damping[k] * x
+            A = np.vstack(eq_A) if eq_A else None
+            b = np.concatenate(eq_b) if eq_b else None
+            solved = self.backend.solve(k, H, g, A, b, lb, ub)
+            if solved is None:
+                return x  # None on the first level: a real failure
+            x = solved
+            achieved = level.A @ x
+            met = np.linalg.norm(achieved - level.b) <= MET
+            eq_A.append(level.A)
+            eq_b.append(level.b if met else achieved)
+        return x

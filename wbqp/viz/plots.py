@@ -1,0 +1,143 @@
+"""PNG plots of runs (matplotlib, headless): CoM and ZMP against their references, a top view
+with footprints and support polygons, task errors, tick times. One colour per solver."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pinocchio as pin
+
+from wbqp.record import Measures
+from wbqp.robot import FEET
+from wbqp.run import RunRecord
+from wbqp.zmp import support_polygon
+
+COLOURS = {"qp": "tab:blue", "fsem": "tab:orange", "placo": "tab:green"}
+Runs = dict[str, tuple[RunRecord, Measures]]
+
+
+def _colour(solver: str) -> str:
+    return COLOURS.get(solver, "tab:gray")
+
+
+def com_zmp(runs: Runs, path: Path) -> None:
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    for solver, (rec, m) in runs.items():
+        t = np.arange(len(rec.q)) * rec.scenario.dt
+        for i in range(2):
+            axes[0, i].plot(t, m.com[:, i], color=_colour(solver), label=f"CoM ({solver})")
+            axes[1, i].plot(t, m.zmp[:, i], color=_colour(solver), label=f"ZMP ({solver})")
+    rec, _ = next(iter(runs.values()))
+    t = np.arange(len(rec.q)) * rec.scenario.dt
+    for i, axis in enumerate("xy"):
+        axes[0, i].plot(t, rec.com_ref[:, i], "k--", lw=1, label="reference c_d")
+        axes[1, i].plot(t, rec.zmp_ref[:, i], "k--", lw=1, label="reference p_d")
+        axes[0, i].set_ylabel(f"CoM {axis} [m]")
+        axes[1, i].set_ylabel(f"ZMP {axis} [m]")
+        axes[1, i].set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=8)
+    axes[1, 0].legend(fontsize=8)
+    fig.suptitle("CoM and ZMP against their references")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def top_view(runs: Runs, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7, 6))
+    rec, m = next(iter(runs.values()))
+    robot = rec.robot
+    drawn: set[tuple[float, ...]] = set()
+    for k in range(0, len(rec.q), max(1, len(rec.q) // 60)):
+        corners = []
+        for i, foot in enumerate(FEET):
+            c = robot.soles[foot].corners(pin.SE3(m.limb_rot[k, i], m.limb_pos[k, i]))
+            key = tuple(np.round(c[:, :2].ravel(), 3))
+            if key not in drawn and abs(m.limb_pos[k, i, 2] + robot.soles[foot].z) < 1e-3:
+                drawn.add(key)
+                ax.fill(c[:, 0], c[:, 1], color="0.85", ec="0.5", lw=0.8)
+            if rec.support[k, i]:
+                corners.append(c)
+        hull = support_polygon(np.vstack(corners))
+        ax.plot(*np.vstack([hull, hull[:1]]).T, color="0.6", lw=0.5, ls=":")
+    for solver, (_, mm) in runs.items():
+        ax.plot(mm.zmp[:, 0], mm.zmp[:, 1], color=_colour(solver), lw=1, label=f"ZMP ({solver})")
+        ax.plot(
+            mm.com[:, 0],
+            mm.com[:, 1],
+            color=_colour(solver),
+            lw=2,
+            ls="--",
+            label=f"CoM ({solver})",
+        )
+    ax.plot(rec.zmp_ref[:, 0], rec.zmp_ref[:, 1], "k:", lw=1, label="ZMP reference")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Top view: footprints, support polygons (dotted), ZMP and CoM")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def task_errors(runs: Runs, path: Path) -> None:
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for solver, (rec, m) in runs.items():
+        t = np.arange(len(rec.q)) * rec.scenario.dt
+        axes[0].plot(
+            t,
+            np.linalg.norm(m.com - rec.com_ref, axis=1) * 1e3,
+            color=_colour(solver),
+            label=solver,
+        )
+        err = np.linalg.norm(m.limb_pos - rec.target_ref, axis=2)
+        worst = np.where(
+            np.all(np.isnan(err), axis=1), np.nan, np.nanmax(np.nan_to_num(err, nan=-1.0), axis=1)
+        )
+        axes[1].plot(t, worst * 1e3, color=_colour(solver), label=solver)
+    axes[0].set_ylabel("|c - c_d| [mm]")
+    axes[1].set_ylabel("largest target error [mm]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.set_yscale("symlog", linthresh=1e-3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Task errors")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def tick_times(runs: Runs, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7, 4))
+    data = [rec.tick_time[1:] * 1e6 for rec, _ in runs.values()]
+    parts = ax.boxplot(data, tick_labels=list(runs), showfliers=False, patch_artist=True)
+    for patch, solver in zip(parts["boxes"], runs, strict=True):
+        patch.set_facecolor(_colour(solver))
+    ax.set_ylabel("tick time [us]")
+    ax.set_title("Tick time per solver (median, quartiles, 5-95 %)")
+    ax.set_ylim(bottom=0)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def compare_plots(runs: Runs, folder: Path) -> list[Path]:
+    """Write the four plots into `folder`; returns their paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, plot in (
+        ("com_zmp", com_zmp),
+        ("top_view", top_view),
+        ("task_errors", task_errors),
+        ("tick_times", tick_times),
+    ):
+        path = folder / f"{name}.png"
+        plot(runs, path)
+        paths.append(path)
+    return paths
