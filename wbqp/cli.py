@@ -14,6 +14,7 @@ from rich.table import Table
 from wbqp.errors import InputError, WbqpError
 from wbqp.record import Measures, summary, write_json, write_npz
 from wbqp.run import SOLVERS, RunRecord, run
+from wbqp.solvers.backends import available_backends
 from wbqp.taskfile import load_task
 
 out = Console()
@@ -46,9 +47,14 @@ def _progress(enabled: bool) -> Any:
 
 
 def execute(
-    task_path: Path, solver: str, show_progress: bool = True
+    task_path: Path, solver: str, show_progress: bool = True, qp_backend: str | None = None
 ) -> tuple[RunRecord, Measures, dict[str, Any]]:
     task, robot = load_task(task_path)
+    if qp_backend is not None:
+        if qp_backend not in available_backends():
+            choices = ", ".join(available_backends())
+            raise InputError(None, "--qp-backend", repr(qp_backend), f"one of {choices}")
+        task = task.model_copy(update={"qp": task.qp.model_copy(update={"backend": qp_backend})})
     bar = _progress(show_progress)
     if bar is None:
         rec = run(task, robot, solver)
@@ -111,8 +117,9 @@ def report_unmet(s: dict[str, Any]) -> None:
 @app.command("run")
 @task_argument
 @click.option(
-    "--solver", type=click.Choice(SOLVERS), default="fsem", show_default=True, help="resolution"
+    "--solver", type=click.Choice(SOLVERS), default="qp", show_default=True, help="resolution"
 )
+@click.option("--qp-backend", help="proxsuite or a qpsolvers solver (overrides qp.backend)")
 @click.option("--out", "out_path", type=click.Path(path_type=Path), help="write the run (npz)")
 @click.option(
     "--json",
@@ -122,10 +129,15 @@ def report_unmet(s: dict[str, Any]) -> None:
 )
 @click.option("--quiet", is_flag=True, help="no summary table")
 def run_command(
-    task: Path, solver: str, out_path: Path | None, json_path: Path | None, quiet: bool
+    task: Path,
+    solver: str,
+    qp_backend: str | None,
+    out_path: Path | None,
+    json_path: Path | None,
+    quiet: bool,
 ) -> None:
     """Run TASK with one solver; write the npz and JSON of docs/run-output.md."""
-    rec, measures, s = execute(task, solver, not quiet)
+    rec, measures, s = execute(task, solver, not quiet, qp_backend)
     if out_path is not None:
         write_npz(out_path, rec, measures)
     write_json(json_path, s)

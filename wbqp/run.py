@@ -6,8 +6,8 @@ Per tick k (period dt):
   3. the posture controller's u (Eq. 30) from the CoM and the multibody ZMP measured one
      tick earlier (the ZMP needs the acceleration, hence the delay);
   4. the solver turns the tick's Command into joint rates v;
-  5. q_{k+1} = q_k (+) v dt, then the base pose is re-anchored so the base limb's end frame
-     sits exactly on its reference placement.
+  5. q_{k+1} = q_k (+) v dt, then the contacts are held exactly (wbqp.contacts): the base
+     pose re-anchored on the base limb, the other support foot put back by Newton steps.
 `tick_time` covers 1, 3, 4 and 5 (not the ZMP measurement, which stands in for sensing,
 nor logging).
 """
@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from wbqp.contacts import ContactKeeper
 from wbqp.control.posture import PostureController
 from wbqp.errors import InputError
 from wbqp.kinematics import Kinematics
@@ -97,7 +98,7 @@ def run(
     meter = ZmpMeter(robot, task.dt)
     controller = PostureController(task.controller.kp, task.controller.kc, task.dt)
     model, dt = robot.model, task.dt
-    anchor = model.createData()
+    contacts = ContactKeeper(robot)
     T = scenario.n_ticks + 1
     rec = RunRecord(
         robot=robot,
@@ -154,13 +155,9 @@ def run(
         rec.cascade_ticks += sol.cascade
         for joint in sol.active:
             rec.active_limits[joint] = rec.active_limits.get(joint, 0) + 1
-        q_next = pin.integrate(model, q, v * dt)
-        q_next = reanchor(
-            model,
-            anchor,
-            q_next,
-            kin.limbs[refs.base_limb].frame_id,
-            refs.poses[refs.base_limb].placement,
+        placements = {limb: ref.placement for limb, ref in refs.poses.items()}
+        q_next = contacts.hold(
+            pin.integrate(model, q, v * dt), refs.base_limb, placements, refs.support
         )
         rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
         if not np.all(np.isfinite(q_next)):
@@ -184,15 +181,3 @@ def run(
         ):
             setattr(rec, name, getattr(rec, name)[:n])
     return rec
-
-
-def reanchor(
-    model: pin.Model, data: pin.Data, q: FloatArray, frame_id: int, placement: pin.SE3
-) -> FloatArray:
-    """Move the free-flyer so frame `frame_id` is exactly at `placement` (joints unchanged)."""
-    pin.forwardKinematics(model, data, q)
-    actual = pin.updateFramePlacement(model, data, frame_id)
-    base = placement * actual.inverse() * pin.XYZQUATToSE3(q[:7])
-    q = q.copy()
-    q[:7] = pin.SE3ToXYZQUAT(base)
-    return q
