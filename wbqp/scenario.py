@@ -1,9 +1,17 @@
 """References over time from a task file's phases (the semantics of docs/task-files.md).
 
-Each motion follows a minimum-jerk (quintic) profile from its value at the phase start to
-its target at the phase end, then holds. Values "at the phase start" are those of the
-robot as it is when the phase begins. The CoM reference c_d feeds the posture controller;
-the ZMP reference is p_d = c_d - c_d'' / w_n^2 (Eq. 26) with w_n = sqrt(g / c_d,z).
+Motion phases: every motion follows a minimum-jerk (quintic) profile from its value at the
+phase start to its target at the phase end, then holds.
+
+Feedforward velocities are secants over the coming tick, (x_ref(t + dt) - x_ref(t)) / dt: in
+open loop the robot then reaches the next reference instead of lagging it by
+x_ref'' dt^2 / 2 each tick (0.4 mm of steady tracking error on a swing foot otherwise). Values "at the phase start" are
+those of the robot as it is when the phase begins. Walk phases: wbqp.planning.walk.
+
+A support foot is held where it was when its support began (its actual placement, so a
+foot that lands a little off its footprint is not dragged). The CoM reference c_d feeds the
+posture controller; the ZMP reference is p_d = c_d - c_d'' / w_n^2 (Eq. 26), with
+w_n = sqrt(g / c_d,z) in motion phases, planned in walks.
 """
 
 from __future__ import annotations
@@ -14,8 +22,10 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.kinematics import Kinematics
+from wbqp.planning.footsteps import walk_duration
+from wbqp.planning.walk import WalkPlan
 from wbqp.robot import FEET, HANDS, FloatArray, LimbName, Robot
-from wbqp.taskfile import MotionPhase, TaskFile
+from wbqp.taskfile import MotionPhase, TaskFile, WalkPhase
 
 GRAVITY = 9.81  # [m/s^2]
 
@@ -49,19 +59,122 @@ class References:
     body_rotation: FloatArray  # R_d (3, 3)
     body_angular_velocity: FloatArray  # w_d [rad/s]
     poses: dict[LimbName, PoseReference]  # support feet, targets and held feet
-    targeted: tuple[LimbName, ...]  # limbs with a target in this phase
+    targeted: tuple[LimbName, ...]  # limbs with a target (or a swing) now
     still: tuple[LimbName, ...]  # hands with no target: joints held
     com_goal: FloatArray = field(default_factory=lambda: np.zeros(3))  # c_d at the phase end
     target_ends: dict[LimbName, pin.SE3] = field(default_factory=dict)  # where the phase puts them
 
 
-@dataclass
-class _PhaseStart:
-    com: FloatArray
-    com_goal: FloatArray
-    body: FloatArray
-    body_rotvec: FloatArray
-    limbs: dict[LimbName, pin.SE3]
+def phase_duration(phase: MotionPhase | WalkPhase) -> float:
+    return phase.duration if isinstance(phase, MotionPhase) else walk_duration(phase.walk)
+
+
+class MotionPlan:
+    """A motion phase, from the robot as it is at the phase start."""
+
+    def __init__(self, phase: MotionPhase, kin: Kinematics) -> None:
+        self.phase = phase
+        self.limbs = {name: pin.SE3(kin.placement(name)) for name in kin.limbs}
+        self.com = kin.c.copy()
+        self.com_goal = self.com.copy()
+        if phase.com is not None:
+            if phase.com.offset is not None:
+                self.com_goal += np.asarray(phase.com.offset)
+            else:
+                assert phase.com.over is not None
+                self.com_goal[:2] = self.limbs[phase.com.over].translation[:2]
+        self.body = kin.R_o.copy()
+        self.body_rotvec = np.asarray(
+            phase.body.rotation if phase.body else (0.0, 0.0, 0.0), dtype=float
+        )
+        self.ends: dict[LimbName, pin.SE3] = {}
+        for target in phase.targets:
+            begin = self.limbs[target.limb]
+            rotvec = np.asarray(target.rotation or (0.0, 0.0, 0.0), dtype=float)
+            self.ends[target.limb] = pin.SE3(
+                pin.exp3(rotvec) @ begin.rotation, begin.translation + np.asarray(target.offset)
+            )
+
+    def at(
+        self, index: int, t: float, duration: float, dt: float, base_limb: LimbName
+    ) -> References:
+        phase = self.phase
+        s, _, dds = min_jerk(t / duration, duration)
+        ds = (min_jerk((t + dt) / duration, duration)[0] - s) / dt  # secant rate
+        delta = self.com_goal - self.com
+        com, com_v, com_a = self.com + s * delta, ds * delta, dds * delta
+        poses: dict[LimbName, PoseReference] = {}
+        for target in phase.targets:
+            begin = self.limbs[target.limb]
+            offset = np.asarray(target.offset, dtype=float)
+            rotvec = np.asarray(target.rotation or (0.0, 0.0, 0.0), dtype=float)
+            placement = pin.SE3(
+                pin.exp3(s * rotvec) @ begin.rotation, begin.translation + s * offset
+            )
+            poses[target.limb] = PoseReference(
+                placement, np.concatenate([ds * offset, ds * rotvec])
+            )
+        for foot in FEET:
+            if foot not in poses:  # a free foot with no target holds its world pose
+                poses[foot] = PoseReference(self.limbs[foot], np.zeros(6))
+        supports = phase.support_feet()
+        targeted = tuple(t.limb for t in phase.targets)
+        return References(
+            phase=index,
+            support=supports,
+            base_limb=base_limb if len(supports) == 2 else supports[0],
+            com=com,
+            com_velocity=com_v,
+            com_acceleration=com_a,
+            zmp=com[:2] - com_a[:2] * com[2] / GRAVITY,
+            body_rotation=pin.exp3(s * self.body_rotvec) @ self.body,
+            body_angular_velocity=ds * self.body_rotvec,
+            poses=poses,
+            targeted=targeted,
+            still=tuple(h for h in HANDS if h not in targeted),
+            com_goal=self.com_goal,
+            target_ends=self.ends,
+        )
+
+
+class WalkPhasePlan:
+    """A walk phase: the plan is made from the robot as it is at the walk's start."""
+
+    def __init__(
+        self, phase: WalkPhase, robot: Robot, kin: Kinematics, base_limb: LimbName
+    ) -> None:
+        feet = {foot: pin.SE3(kin.placement(foot)) for foot in FEET}
+        self.plan = WalkPlan(phase.walk, robot, feet, kin.c.copy(), base_limb)  # type: ignore[arg-type]
+        self.body = kin.R_o.copy()
+        self.com_goal, _, _ = self.plan.lipm.com_at(self.plan.duration)
+
+    def at(self, index: int, t: float, dt: float, held: dict[LimbName, pin.SE3]) -> References:
+        step = self.plan.at(t, dt, held)
+        poses: dict[LimbName, PoseReference] = {}
+        targeted: tuple[LimbName, ...] = ()
+        if (
+            step.swing is not None
+            and step.swing_placement is not None
+            and step.swing_twist is not None
+        ):
+            poses[step.swing] = PoseReference(step.swing_placement, step.swing_twist)
+            targeted = (step.swing,)
+        return References(
+            phase=index,
+            support=step.support,
+            base_limb=step.base_limb,
+            com=step.com,
+            com_velocity=step.com_velocity,
+            com_acceleration=step.com_acceleration,
+            zmp=step.zmp,
+            body_rotation=self.body,
+            body_angular_velocity=np.zeros(3),
+            poses=poses,
+            targeted=targeted,
+            still=HANDS,
+            com_goal=self.com_goal,
+            target_ends=dict(self.plan.final),
+        )
 
 
 class Scenario:
@@ -71,93 +184,50 @@ class Scenario:
         self.task = task
         self.robot = robot
         self.dt = task.dt
-        self.phases: list[MotionPhase] = [p for p in task.phases if isinstance(p, MotionPhase)]
-        ticks = [max(1, round(p.duration / self.dt)) for p in self.phases]
-        self.phase_ticks = ticks
-        self.phase_starts = np.concatenate([[0], np.cumsum(ticks)]).astype(int)
+        self.phases: list[MotionPhase | WalkPhase] = list(task.phases)
+        self.phase_ticks = [max(1, round(phase_duration(p) / self.dt)) for p in self.phases]
+        self.phase_starts = np.concatenate([[0], np.cumsum(self.phase_ticks)]).astype(int)
         self.n_ticks = int(self.phase_starts[-1])
-        self._start: _PhaseStart | None = None
-        self._start_phase = -1
-        self._support_since: dict[LimbName, pin.SE3] = {}
+        self._plan: MotionPlan | WalkPhasePlan | None = None
+        self._plan_index = -1
+        self.held: dict[LimbName, pin.SE3] = {}  # support feet: where their support began
+        self.last_held: dict[LimbName, pin.SE3] = {}  # each foot's last support placement
+        self.walks: list[WalkPlan] = []
 
     def phase_at(self, tick: int) -> int:
         """Index of the phase running at `tick` (the last phase holds at the final tick)."""
         index = int(np.searchsorted(self.phase_starts, tick, side="right")) - 1
         return min(index, len(self.phases) - 1)
 
-    def _begin(self, index: int, kin: Kinematics) -> _PhaseStart:
-        phase = self.phases[index]
-        limbs = {name: pin.SE3(kin.placement(name)) for name in kin.limbs}
-        com = kin.c.copy()
-        goal = com.copy()
-        if phase.com is not None:
-            if phase.com.offset is not None:
-                goal += np.asarray(phase.com.offset)
-            else:
-                assert phase.com.over is not None
-                goal[:2] = limbs[phase.com.over].translation[:2]
-        rotvec = np.asarray(phase.body.rotation if phase.body else (0.0, 0.0, 0.0), dtype=float)
-        supports = phase.support_feet()
-        self._support_since = {
-            foot: self._support_since.get(foot, limbs[foot]) for foot in supports
-        }
-        return _PhaseStart(com, goal, kin.R_o.copy(), rotvec, limbs)
-
     def at(self, tick: int, kin: Kinematics) -> References:
         index = self.phase_at(tick)
-        if index != self._start_phase:
-            self._start = self._begin(index, kin)
-            self._start_phase = index
-        start = self._start
-        assert start is not None
         phase = self.phases[index]
-        duration = self.phase_ticks[index] * self.dt
-        s, ds, dds = min_jerk((tick - self.phase_starts[index]) * self.dt / duration, duration)
+        if index != self._plan_index:
+            if isinstance(phase, MotionPhase):
+                self._plan = MotionPlan(phase, kin)
+            else:
+                self._plan = WalkPhasePlan(phase, self.robot, kin, self.task.base_limb)
+                self.walks.append(self._plan.plan)
+            self._plan_index = index
+        t = (tick - self.phase_starts[index]) * self.dt
+        plan = self._plan
+        if isinstance(plan, MotionPlan):
+            refs = plan.at(
+                index, t, self.phase_ticks[index] * self.dt, self.dt, self.task.base_limb
+            )
+        else:
+            assert plan is not None
+            refs = plan.at(index, t, self.dt, self.last_held)
+        self._hold_supports(refs, kin)
+        return refs
 
-        delta = start.com_goal - start.com
-        com, com_v, com_a = start.com + s * delta, ds * delta, dds * delta
-        omega_n2 = GRAVITY / com[2]
-        zmp = com[:2] - com_a[:2] / omega_n2
-        body = pin.exp3(s * start.body_rotvec) @ start.body
-
-        supports = phase.support_feet()
-        base = self.task.base_limb if len(supports) == 2 else supports[0]
-        poses: dict[LimbName, PoseReference] = {
-            foot: PoseReference(self._support_since[foot], np.zeros(6)) for foot in supports
-        }
-        ends: dict[LimbName, pin.SE3] = {}
-        for target in phase.targets:
-            begin = start.limbs[target.limb]
-            offset = np.asarray(target.offset, dtype=float)
-            rotvec = np.asarray(
-                target.rotation if target.rotation else (0.0, 0.0, 0.0), dtype=float
-            )
-            placement = pin.SE3(
-                pin.exp3(s * rotvec) @ begin.rotation, begin.translation + s * offset
-            )
-            poses[target.limb] = PoseReference(
-                placement, np.concatenate([ds * offset, ds * rotvec])
-            )
-            ends[target.limb] = pin.SE3(
-                pin.exp3(rotvec) @ begin.rotation, begin.translation + offset
-            )
+    def _hold_supports(self, refs: References, kin: Kinematics) -> None:
+        """Support feet are held where their support began; a lifted foot is let go."""
         for foot in FEET:
-            if foot not in poses:  # a free foot with no target holds its world pose
-                poses[foot] = PoseReference(start.limbs[foot], np.zeros(6))
-        targeted = tuple(t.limb for t in phase.targets)
-        return References(
-            phase=index,
-            support=supports,
-            base_limb=base,
-            com=com,
-            com_velocity=com_v,
-            com_acceleration=com_a,
-            zmp=zmp,
-            body_rotation=body,
-            body_angular_velocity=ds * start.body_rotvec,
-            poses=poses,
-            targeted=targeted,
-            still=tuple(h for h in HANDS if h not in targeted),
-            com_goal=start.com_goal,
-            target_ends=ends,
-        )
+            if foot in refs.support:
+                if foot not in self.held:
+                    self.held[foot] = pin.SE3(kin.placement(foot))
+                self.last_held[foot] = self.held[foot]
+                refs.poses[foot] = PoseReference(self.held[foot], np.zeros(6))
+            else:
+                self.held.pop(foot, None)
