@@ -11,6 +11,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
+from wbqp.control.stability import GainReport, exact_stable
 from wbqp.errors import InputError, WbqpError
 from wbqp.record import Measures, summary, write_json, write_npz
 from wbqp.run import SOLVERS, RunRecord, run
@@ -50,6 +51,7 @@ def execute(
     task_path: Path, solver: str, show_progress: bool = True, qp_backend: str | None = None
 ) -> tuple[RunRecord, Measures, dict[str, Any]]:
     task, robot = load_task(task_path)
+    warn_gains(task_path, task.controller.kp, task.controller.kc)
     if qp_backend is not None:
         if qp_backend not in available_backends():
             choices = ", ".join(available_backends())
@@ -182,6 +184,64 @@ def compare_command(
         out.print(summary_table(summaries, f"{task.name} on {summaries['qp']['robot']}"))
         for s in summaries.values():
             report_unmet(s)
+
+
+@app.command("gains")
+@click.option("--kp", type=float, required=True, help="ZMP gain k_p [1/s]")
+@click.option("--kc", type=float, required=True, help="CoM gain k_c [1/s]")
+@click.option("--cz", type=float, required=True, help="CoM height c_z [m]")
+@click.option("--beta", type=float, default=0.0, show_default=True, help="beta of (31)-(32)")
+@click.option("--gamma", type=float, default=0.0, show_default=True, help="gamma of (31)-(32)")
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(path_type=Path),
+    help="write the verdicts (JSON; - for stdout)",
+)
+@click.option(
+    "--plot", "plot_path", type=click.Path(path_type=Path), help="draw the (k_p, k_c) plane (PNG)"
+)
+def gains_command(
+    kp: float,
+    kc: float,
+    cz: float,
+    beta: float,
+    gamma: float,
+    json_path: Path | None,
+    plot_path: Path | None,
+) -> None:
+    """Stability of the posture controller for gains KP, KC: the paper's condition (31)-(32),
+    what the Lyapunov bound (38) supports, and the exact condition (docs/stability.md)."""
+    if cz <= 0:
+        raise InputError(None, "--cz", f"{cz}", "a CoM height > 0 [m]")
+    report = GainReport(kp, kc, cz, beta, gamma).as_dict()
+    write_json(json_path, report)
+    if plot_path is not None:
+        from wbqp.viz.plots import gains_plane
+
+        gains_plane(report, plot_path)
+    if json_path is None or str(json_path) != "-":
+        yes = {True: "[green]stable[/]", False: "[red]not shown stable[/]"}
+        w = report["omega_n"]
+        out.print(f"w_n = {w:.3f} 1/s  (c_z = {cz} m)")
+        paper, lyap = yes[report["paper_condition"]], yes[report["lyapunov_condition"]]
+        out.print(
+            f"paper (31)-(32): {paper}  (k_c > {w:.3f}, 0 < k_p < {report['paper_kp_max']:.3f})"
+        )
+        out.print(
+            f"Lyapunov (38):   {lyap}  (k_c > {w:.3f}, 0 < k_p < {report['lyapunov_kp_max']:.3f})"
+        )
+        exact = "[green]stable[/]" if report["exact_stable"] else "[red]unstable[/]"
+        out.print(f"exact (33)-(35): {exact}  (0 <= k_p < k_c)")
+
+
+def warn_gains(task: Path, kp: float, kc: float) -> None:
+    """Say before a run that its gains are outside the exact stability region."""
+    if not exact_stable(kp, kc):
+        err.print(
+            f"[yellow]warning[/]: {task}: controller gains k_p = {kp}, k_c = {kc} make the closed "
+            "loop (33)-(35) unstable (it needs 0 <= k_p < k_c): this run will diverge"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

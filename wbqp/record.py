@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from wbqp.control.stability import exact_stable, iss_bounds, lyapunov_condition, omega_n
 from wbqp.robot import FEET, LIMBS, FloatArray
 from wbqp.run import RunRecord
 from wbqp.zmp import ZmpMeter, signed_margin, support_polygon
@@ -46,6 +47,12 @@ class Measures:
             ]
             self.margin[k] = signed_margin(self.zmp[k], support_polygon(np.vstack(corners)))
         self.q_full = robot.full_configuration(rec.q)
+        # ISS (Theorem 1): errors (28)-(29) per horizontal axis and the Lyapunov function (37)
+        gains = rec.scenario.task.controller
+        self.omega_n = omega_n(float(rec.com_ref[0, 2]))
+        self.e_c = rec.com_ref[:, :2] - self.com[:, :2]
+        self.e_p = rec.zmp_ref - self.zmp
+        self.V = 0.5 * ((gains.kc**2 - self.omega_n**2) * self.e_c**2 + gains.kp**2 * self.e_p**2)
 
 
 def support_drift(rec: RunRecord, m: Measures) -> float:
@@ -113,7 +120,21 @@ def summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
             for name, r in rec.unmet.items()
         },
         "active_limits": dict(sorted(rec.active_limits.items())),
+        **iss_summary(rec, m),
         "cascade_ticks": rec.cascade_ticks,
+    }
+
+
+def iss_summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
+    """Largest errors against the ultimate bound (38) predicts for the disturbance bounds."""
+    gains, d = rec.scenario.task.controller, rec.scenario.task.disturbance
+    return {
+        "max_e_c_m": float(np.max(np.abs(m.e_c))),
+        "max_e_p_m": float(np.max(np.abs(m.e_p))),
+        "iss_bound": iss_bounds(gains.kp, gains.kc, m.omega_n, d.amplitude, d.rate),
+        "omega_n": m.omega_n,
+        "lyapunov_condition": lyapunov_condition(gains.kp, gains.kc, m.omega_n),
+        "exact_stable": exact_stable(gains.kp, gains.kc),
     }
 
 
@@ -139,6 +160,10 @@ def write_npz(path: Path, rec: RunRecord, m: Measures) -> None:
         target_ref=rec.target_ref,
         zmp_margin=m.margin,
         phase_starts=rec.scenario.phase_starts * rec.scenario.dt,
+        e_c=m.e_c,
+        e_p=m.e_p,
+        V=m.V,
+        eps=rec.eps,
     )
 
 

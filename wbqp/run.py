@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pinocchio as pin
 
 from wbqp.contacts import ContactKeeper
+from wbqp.control.disturbance import Disturbance
 from wbqp.control.posture import PostureController
 from wbqp.errors import InputError
 from wbqp.kinematics import Kinematics
@@ -67,16 +68,24 @@ class RunRecord:
     q: FloatArray  # (T, nq) reduced
     com_ref: FloatArray  # (T, 3)
     zmp_ref: FloatArray  # (T, 2)
-    zmp_measured: FloatArray  # (T, 2) the controller's ZMP input (one tick late)
     support: FloatArray  # (T, 2) bool: left, right foot in support
     target_ref: FloatArray  # (T, 4, 3) target position per limb, NaN where none
     tick_time: FloatArray  # (T,) [s]
+    eps: FloatArray  # (T, 2) disturbance on the CoM velocity [m/s]
     failures: int = 0
     aborted: bool = False
     unmet: dict[str, float] = field(default_factory=dict)  # task -> largest residual seen
     unmet_ticks: dict[str, int] = field(default_factory=dict)  # task -> ticks it was not met
     active_limits: dict[str, int] = field(default_factory=dict)  # joint -> ticks on a limit
     cascade_ticks: int = 0  # ticks where the QP cascade ran
+
+    def truncate(self, n: int) -> None:
+        """Keep the first n samples of every per-tick array."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                setattr(self, f.name, value[:n])
+
     target_goals: dict[int, dict[int, FloatArray]] = field(
         default_factory=dict
     )  # phase -> limb -> end
@@ -97,6 +106,8 @@ def run(
     kin = Kinematics(robot)
     meter = ZmpMeter(robot, task.dt)
     controller = PostureController(task.controller.kp, task.controller.kc, task.dt)
+    d = task.disturbance
+    disturbance = Disturbance(d.amplitude, d.rate, d.seed, d.stop_at)
     model, dt = robot.model, task.dt
     contacts = ContactKeeper(robot)
     T = scenario.n_ticks + 1
@@ -107,10 +118,10 @@ def run(
         q=np.zeros((T, model.nq)),
         com_ref=np.zeros((T, 3)),
         zmp_ref=np.zeros((T, 2)),
-        zmp_measured=np.zeros((T, 2)),
         support=np.zeros((T, 2), dtype=bool),
         target_ref=np.full((T, len(LIMBS), 3), np.nan),
         tick_time=np.zeros(T),
+        eps=np.zeros((T, 2)),
     )
     q = robot.q_nominal.copy()
     rec.q[0] = q
@@ -136,14 +147,17 @@ def run(
             p, c_ddot = kin.c[:2].copy(), np.zeros(3)
         else:
             p, c_ddot = meter.at(rec.q[max(k - 2, 0)], rec.q[k - 1], q)
-        rec.zmp_measured[k] = p
         if k == T - 1:
             break
+        eps = disturbance.at(k * dt)
+        rec.eps[k] = eps
         start = time.perf_counter()
         u = controller.command(
             refs.com, refs.com_velocity, refs.zmp, kin.c, p, c_ddot, GRAVITY / kin.c[2]
         )
-        cmd = build_command(refs, kin, u, task.controller.task_gain, dt)
+        executed = u.copy()
+        executed[:2] += eps  # Eq. (27): the CoM moves at u + eps
+        cmd = build_command(refs, kin, executed, task.controller.task_gain, dt)
         sol = solver.solve(kin, cmd, dt)
         v = sol.v
         if not sol.ok or not np.all(np.isfinite(v)):
@@ -169,15 +183,5 @@ def run(
         if progress is not None:
             progress(k + 1, T - 1)
     if rec.aborted:
-        n = rec.ticks_done + 1
-        for name in (
-            "q",
-            "com_ref",
-            "zmp_ref",
-            "zmp_measured",
-            "support",
-            "target_ref",
-            "tick_time",
-        ):
-            setattr(rec, name, getattr(rec, name)[:n])
+        rec.truncate(rec.ticks_done + 1)
     return rec

@@ -1,12 +1,12 @@
 """References over time from a task file's phases (the semantics of docs/task-files.md).
 
 Motion phases: every motion follows a minimum-jerk (quintic) profile from its value at the
-phase start to its target at the phase end, then holds.
+phase start to its target at the phase end, then holds. Values "at the phase start" are
+those of the robot as it is when the phase begins. Walk phases: wbqp.planning.walk.
 
 Feedforward velocities are secants over the coming tick, (x_ref(t + dt) - x_ref(t)) / dt: in
 open loop the robot then reaches the next reference instead of lagging it by
-x_ref'' dt^2 / 2 each tick (0.4 mm of steady tracking error on a swing foot otherwise). Values "at the phase start" are
-those of the robot as it is when the phase begins. Walk phases: wbqp.planning.walk.
+x_ref'' dt^2 / 2 each tick (0.4 mm of steady tracking error on a swing foot otherwise).
 
 A support foot is held where it was when its support began (its actual placement, so a
 foot that lands a little off its footprint is not dragged). The CoM reference c_d feeds the
@@ -173,7 +173,7 @@ class WalkPhasePlan:
             targeted=targeted,
             still=HANDS,
             com_goal=self.com_goal,
-            target_ends=dict(self.plan.final),
+            target_ends={foot: placement for foot, placement in self.plan.final.items()},
         )
 
 

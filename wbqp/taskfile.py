@@ -61,6 +61,7 @@ class DisturbanceConfig(StrictModel):
     amplitude: NonNegativeNum = 0.0  # bound on |eps| [m/s]
     rate: NonNegativeNum = 0.0  # bound on |d eps/dt| [m/s^2]
     seed: Annotated[int, Strict()] = 0
+    stop_at: PositiveNum | None = None  # addition: eps = 0 from this time on [s]
 
 
 class ComMotion(StrictModel):

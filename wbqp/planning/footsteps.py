@@ -8,8 +8,8 @@ step length 0.15 m: footprints at 0.15, 0.30, 0.45, 0.60, 0.60 (five steps).
 
 Timeline: an initial double support (single + double support time) that moves the ZMP onto
 the first stance foot, then single support (swing) and double support alternately, and a
-final double support of twice (single + double) that brings the ZMP back between the feet
-and lets the CoM settle.
+final double support of twice (single + double): the ZMP moves back between the feet over
+its first half and stays there over the second, while the CoM settles.
 """
 
 from __future__ import annotations

@@ -68,13 +68,17 @@ class WalkPlan:
             else:
                 prints = self._prints_at(j, feet)
                 waypoints.append(sole_centre(robot, seg.stance, prints[seg.stance])[:2])
-        durations = np.array([seg.duration for seg in self.segments])
+        # ZMP pieces: one per support segment, the last one split in a move and a rest (constant
+        # ZMP, on which the CoM converges: the bounded LIPM solution needs p constant at the end)
+        durations = [seg.duration for seg in self.segments]
+        durations[-1:] = [0.5 * durations[-1]] * 2
+        waypoints.append(waypoints[-1])
         zmp = [
             min_jerk_poly(waypoints[j], waypoints[j + 1], durations[j])
-            for j in range(len(self.segments))
+            for j in range(len(durations))
         ]
-        self.lipm: LipmPlan = plan_com(zmp, durations, com, float(com[2]))
-        self.duration = float(durations.sum())
+        self.lipm: LipmPlan = plan_com(zmp, np.array(durations), com, float(com[2]))
+        self.duration = float(sum(durations))
 
     def _prints_at(self, j: int, feet: dict[FootName, pin.SE3]) -> dict[FootName, pin.SE3]:
         """Footprints after segment j."""
@@ -98,9 +102,7 @@ class WalkPlan:
         lipm = self.lipm
         c, _, a = lipm.com_at(t)
         v = (lipm.com_at(t + dt)[0] - c) / dt
-        j = int(np.searchsorted(lipm.t0, t, side="right")) - 1
-        j = min(max(j, 0), len(self.segments) - 1)
-        seg: Segment = self.segments[j]
+        seg: Segment = self.segments[segment_at(self.segments, t)]
         swing_placement, swing_twist = None, None
         if seg.swing is not None and seg.end is not None:
             start, tau = lift_off[seg.swing], t - seg.t0
@@ -123,6 +125,12 @@ class WalkPlan:
             swing_placement,
             swing_twist,
         )
+
+
+def segment_at(segments: list[Segment], t: float) -> int:
+    """Index of the segment running at t [s] (the last one after the end)."""
+    starts = np.array([seg.t0 for seg in segments])
+    return min(max(int(np.searchsorted(starts, t, side="right")) - 1, 0), len(segments) - 1)
 
 
 def swing_pose(start: pin.SE3, end: pin.SE3, tau: float, duration: float, height: float) -> pin.SE3:

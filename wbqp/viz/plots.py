@@ -141,3 +141,34 @@ def compare_plots(runs: Runs, folder: Path) -> list[Path]:
         plot(runs, path)
         paths.append(path)
     return paths
+
+
+def gains_plane(report: dict[str, float], path: Path) -> None:
+    """The (k_p, k_c) plane: the paper's region, the Lyapunov one, the exact one, the point."""
+    w, beta, gamma = report["omega_n"], report["beta"], report["gamma"]
+    kp_top = max(2.5 * w, 1.5 * report["kp"], 1.0)
+    kc_top = max(3.0 * w, 1.5 * report["kc"], 1.0)
+    kp, kc = np.meshgrid(np.linspace(0, kp_top, 400), np.linspace(0, kc_top, 400))
+    exact = (kp >= 0) & (kp < kc)
+    paper = (kc > w) & (kp > 0) & (kp < (w * w - beta * beta) / w - gamma**2)
+    lyap = (kc > w) & (kp > 0) & (kp * kc < w * w - beta * beta - gamma**2 * kc)
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    for mask, colour, label in (
+        (exact, "tab:green", "exact: 0 <= k_p < k_c"),
+        (paper, "tab:orange", "paper (31)-(32) as printed"),
+        (lyap, "tab:blue", "Lyapunov (38): k_p < (w^2 - beta^2)/k_c - gamma^2"),
+    ):
+        ax.contourf(kp, kc, mask.astype(float), levels=[0.5, 1.5], colors=[colour], alpha=0.3)
+        ax.plot([], [], color=colour, lw=8, alpha=0.3, label=label)
+    ax.axhline(w, color="0.4", lw=0.8, ls="--")
+    ax.text(0.02 * kp_top, w * 1.02, "k_c = w_n", color="0.3", fontsize=8)
+    ax.plot(
+        report["kp"], report["kc"], "k*", ms=12, label=f"k_p = {report['kp']}, k_c = {report['kc']}"
+    )
+    ax.set_xlabel("k_p, ZMP gain [1/s]")
+    ax.set_ylabel("k_c, CoM gain [1/s]")
+    ax.set_title(f"Stability regions, w_n = {w:.2f} 1/s (c_z = {report['cz']} m)")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
