@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,7 @@ from rich.table import Table
 
 from wbqp.control.stability import GainReport, exact_stable
 from wbqp.errors import InputError, WbqpError
-from wbqp.record import Measures, summary, write_json, write_npz
+from wbqp.record import Measures, footprint_corners, run_arrays, summary, write_json, write_npz
 from wbqp.run import SOLVERS, RunRecord, run
 from wbqp.solvers.backends import available_backends
 from wbqp.taskfile import load_task
@@ -116,6 +117,58 @@ def report_unmet(s: dict[str, Any]) -> None:
         out.print(f"[yellow]limits reached[/] ({s['solver']}): {joints}")
 
 
+def viewer_options(command: Any) -> Any:
+    """--viz, --viz-url, --speed, --hold, --html: shared by run and replay."""
+    for option in reversed(
+        [
+            click.option("--viz", is_flag=True, help="play the run in meshcat (prints its URL)"),
+            click.option("--viz-url", help="connect to this meshcat server (zmq URL) instead"),
+            click.option(
+                "--speed",
+                type=click.FloatRange(min=0.01),
+                default=1.0,
+                show_default=True,
+                help="playback speed",
+            ),
+            click.option(
+                "--hold",
+                is_flag=True,
+                help="keep the meshcat server open after playing (Ctrl-C ends)",
+            ),
+            click.option(
+                "--html",
+                "html_path",
+                type=click.Path(path_type=Path),
+                help="write an offline HTML recording",
+            ),
+        ]
+    ):
+        command = option(command)
+    return command
+
+
+def show(
+    track: Any, viz: bool, viz_url: str | None, speed: float, hold: bool, html_path: Path | None
+) -> None:
+    """Play a track live and/or write it as an HTML recording."""
+    from wbqp.viz.viewer import open_viewer, play, write_html
+
+    if html_path is not None:
+        write_html(track, html_path)
+        out.print(f"recording: {html_path}")
+    if viz or viz_url:
+        vis = open_viewer(viz_url)
+        out.print(f"meshcat: {vis.url()}", soft_wrap=True)
+        play(track, vis, speed)
+        if hold:
+            out.print("holding the viewer open; Ctrl-C ends")
+            try:
+                while True:
+                    time.sleep(1.0)
+            except KeyboardInterrupt:
+                pass
+
+
 @app.command("run")
 @task_argument
 @click.option(
@@ -130,6 +183,8 @@ def report_unmet(s: dict[str, Any]) -> None:
     help="write the summary (JSON; - for stdout)",
 )
 @click.option("--quiet", is_flag=True, help="no summary table")
+@click.option("--plots", "plots_dir", type=click.Path(path_type=Path), help="write PNG plots here")
+@viewer_options
 def run_command(
     task: Path,
     solver: str,
@@ -137,12 +192,24 @@ def run_command(
     out_path: Path | None,
     json_path: Path | None,
     quiet: bool,
+    plots_dir: Path | None,
+    **view: Any,
 ) -> None:
     """Run TASK with one solver; write the npz and JSON of docs/run-output.md."""
     rec, measures, s = execute(task, solver, not quiet, qp_backend)
     if out_path is not None:
         write_npz(out_path, rec, measures)
     write_json(json_path, s)
+    if plots_dir is not None:
+        from wbqp.viz.plots import compare_plots
+
+        compare_plots({solver: (rec, measures)}, plots_dir)
+    if view["viz"] or view["html_path"] is not None:
+        from wbqp.viz.viewer import Track
+
+        show(
+            Track.from_arrays(rec.robot, run_arrays(rec, measures), footprint_corners(rec)), **view
+        )
     if not quiet:
         out.print(summary_table({solver: s}, f"{task.name} on {s['robot']}"))
         report_unmet(s)
@@ -242,6 +309,26 @@ def warn_gains(task: Path, kp: float, kc: float) -> None:
             f"[yellow]warning[/]: {task}: controller gains k_p = {kp}, k_c = {kc} make the closed "
             "loop (33)-(35) unstable (it needs 0 <= k_p < k_c): this run will diverge"
         )
+
+
+@app.command("replay")
+@click.argument("run_file", type=click.Path(path_type=Path))
+@viewer_options
+def replay_command(run_file: Path, **view: Any) -> None:
+    """Replay a saved run (RUN.npz of `wbqp run --out`) in meshcat or as HTML."""
+    from wbqp.viz.viewer import Track
+
+    if not run_file.is_file():
+        raise InputError(run_file, "", "no such file", "a run written by `wbqp run --out`")
+    try:
+        track = Track.from_npz(run_file)
+    except (KeyError, ValueError, OSError) as exc:
+        raise InputError(
+            run_file, "", f"an unreadable run ({exc})", "a run written by `wbqp run --out`"
+        ) from None
+    if not (view["viz"] or view["viz_url"] or view["html_path"]):
+        raise InputError(None, "replay", "neither --viz nor --html", "one of them")
+    show(track, **view)
 
 
 def main(argv: list[str] | None = None) -> int:

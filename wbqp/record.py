@@ -138,11 +138,11 @@ def iss_summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
     }
 
 
-def write_npz(path: Path, rec: RunRecord, m: Measures) -> None:
+def run_arrays(rec: RunRecord, m: Measures) -> dict[str, np.ndarray]:
+    """The npz arrays of docs/run-output.md."""
     T = len(rec.q)
     robot = rec.robot
-    np.savez(
-        path,
+    return dict(
         t=np.arange(T) * rec.scenario.dt,
         q=m.q_full,
         joint_names=np.array(robot.full_joint_names),
@@ -160,11 +160,27 @@ def write_npz(path: Path, rec: RunRecord, m: Measures) -> None:
         target_ref=rec.target_ref,
         zmp_margin=m.margin,
         phase_starts=rec.scenario.phase_starts * rec.scenario.dt,
+        footprints=footprint_corners(rec),
         e_c=m.e_c,
         e_p=m.e_p,
         V=m.V,
         eps=rec.eps,
     )
+
+
+def write_npz(path: Path, rec: RunRecord, m: Measures) -> None:
+    savez: Any = np.savez  # numpy types its keywords as allow_pickle
+    savez(path, **run_arrays(rec, m))
+
+
+def footprint_corners(rec: RunRecord) -> FloatArray:
+    """Sole corners (F, 4, 3) [m] of every footprint the run's walks planned."""
+    corners = [
+        rec.robot.soles[foot].corners(placement)
+        for plan in rec.scenario.walks
+        for foot, placement in plan.footprints()
+    ]
+    return np.array(corners) if corners else np.zeros((0, 4, 3))
 
 
 def write_json(path: Path | None, data: Any) -> None:

@@ -202,7 +202,7 @@ class Robot:
         self._red_q_idx = np.concatenate(red_idx)
         self._full_q_idx = np.concatenate(full_idx)
         self.full_joint_names = tuple(full.names[j] for j in range(2, full.njoints))
-        self.q_nominal = self._place_on_ground(file, self._reduce(q_full))
+        self.q_nominal = self._place_on_ground(file, self.reduce_configuration(q_full))
 
     # ---------------------------------------------------------------- construction
     def _check_joint(self, file: Path, path: str, name: str) -> None:
@@ -366,10 +366,12 @@ class Robot:
         return q
 
     # ---------------------------------------------------------------- maps
-    def _reduce(self, q_full: FloatArray) -> FloatArray:
-        q = pin.neutral(self.model)
-        q[self._red_q_idx] = q_full[self._full_q_idx]
-        return np.asarray(q)
+    def reduce_configuration(self, q_full: FloatArray) -> FloatArray:
+        """URDF configuration(s) (..., nq_full) -> the reduced model's (..., nq)."""
+        q_full = np.asarray(q_full)
+        out = np.zeros((*q_full.shape[:-1], self.model.nq))
+        out[..., self._red_q_idx] = q_full[..., self._full_q_idx]
+        return out
 
     def full_configuration(self, q: FloatArray) -> FloatArray:
         """Reduced configuration(s) (..., nq) -> the URDF model's, locked joints held."""
