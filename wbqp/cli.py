@@ -331,6 +331,47 @@ def replay_command(run_file: Path, **view: Any) -> None:
     show(track, **view)
 
 
+@app.command("bench")
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(path_type=Path),
+    help="write the figures (JSON; - for stdout)",
+)
+@click.option("--quick", is_flag=True, help="one repeat instead of three")
+def bench_command(json_path: Path | None, quick: bool) -> None:
+    """Tick times of qp (each backend), fsem, placo and the kinematics floor, same stacks."""
+    from wbqp.bench import bench
+
+    bar = _progress(True)
+    if bar is None:
+        result = bench(quick=quick)
+    else:
+        with bar:
+            job = bar.add_task("bench", total=None)
+            result = bench(quick=quick, progress=lambda what: bar.update(job, description=what))
+    write_json(json_path, result)
+    if json_path is not None and str(json_path) == "-":
+        return
+    for name, row in result["stacks"].items():
+        table = Table(title=name)
+        for column in ("solver", "median [us]", "p95 [us]", "/ placo", "/ floor"):
+            table.add_column(column.replace("[", "\\["), justify="right")
+        placo, floor = row["placo"]["tick_us_median"], row["floor"]["tick_us_median"]
+        for solver, figures in row.items():
+            median = figures["tick_us_median"]
+            table.add_row(
+                solver,
+                f"{median:.1f}",
+                f"{figures['tick_us_p95']:.1f}",
+                f"{median / placo:.2f}",
+                f"{median / floor:.1f}",
+            )
+        out.print(table)
+    for where, problems in result["problems"].items():
+        out.print(f"[yellow]{where}[/]: {'; '.join(problems)}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
     try:

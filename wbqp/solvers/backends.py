@@ -104,7 +104,6 @@ _SETTINGS: dict[str, dict[str, Any]] = {
     "osqp": {
         "eps_abs": TOLERANCE,
         "eps_rel": 0.0,
-        "polishing": True,
         "max_iter": 200000,
         "verbose": False,
     },

@@ -1,0 +1,225 @@
+"""`wbqp bench`: tick times of the solvers on the same stacks, in one process.
+
+Each stack is a task file. For wbqp's solvers the timed tick is the run loop's (kinematics,
+controller, command, resolution, integration, contacts: what `tick_time` holds). placo runs
+its own loop on the same references: per tick, its targets are set, `solve(True)` and
+`update_kinematics()` (the figure of NOTES). `floor` is the pinocchio kinematics a tick
+needs and nothing else. Medians and 95th percentiles are over the ticks after a warm-up,
+repeated `repeats` times (the best repeat is kept, the others absorb the machine's noise).
+Every timed run is checked afterwards: no limit crossed, support feet in place, no failure.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from wbqp.kinematics import LWA
+from wbqp.record import Measures, summary
+from wbqp.robot import FEET, HANDS, LIMBS, Robot, models_share
+from wbqp.run import run
+from wbqp.solvers.backends import available_backends
+from wbqp.solvers.qp import QpSolver
+from wbqp.taskfile import TaskFile, load_task
+
+ROOT = Path(__file__).resolve().parent.parent
+WARMUP = 20  # ticks left out of the statistics
+
+
+@dataclass(frozen=True)
+class Stack:
+    name: str
+    task: Path
+
+
+def stacks(tasks_dir: Path) -> list[Stack]:
+    return [
+        Stack("talos_stretch_arms", tasks_dir / "stretch_arms.yaml"),
+        Stack("talos_single_support_reach", tasks_dir / "single_support_reach.yaml"),
+        Stack("g1_stretch_arms", tasks_dir / "g1_stretch_arms.yaml"),
+        Stack("talos_walk", tasks_dir / "walk.yaml"),
+    ]
+
+
+def stats(ticks_s: np.ndarray) -> dict[str, float]:
+    us = np.asarray(ticks_s[WARMUP:]) * 1e6
+    return {"tick_us_median": float(np.median(us)), "tick_us_p95": float(np.percentile(us, 95))}
+
+
+def best(runs: list[dict[str, float]]) -> dict[str, float]:
+    return min(runs, key=lambda r: r["tick_us_median"])
+
+
+def check(s: dict[str, Any], solver: str) -> list[str]:
+    """What a timed run broke, if anything."""
+    problems = []
+    if s["failures"]:
+        problems.append(f"{s['failures']} failed ticks")
+    if s["max_support_drift_m"] > 1e-6:
+        problems.append(f"support drift {s['max_support_drift_m']:.2e} m")
+    if solver.startswith("qp") and s["max_joint_limit_violation_rad"] > 1e-7:
+        problems.append(f"joint limit crossed by {s['max_joint_limit_violation_rad']:.2e} rad")
+    return problems
+
+
+def time_wbqp(
+    task: TaskFile, robot: Robot, solver: str, repeats: int, **qp: Any
+) -> tuple[dict[str, float], list[str]]:
+    results, problems = [], []
+    for _ in range(repeats):
+        if solver == "qp":
+            rec = run(
+                task,
+                robot,
+                "qp",
+                solver=QpSolver(
+                    robot,
+                    position_limits=task.limits.position,
+                    velocity_limits=task.limits.velocity,
+                    **qp,
+                ),
+            )
+        else:
+            rec = run(task, robot, solver)
+        results.append(stats(rec.tick_time[1:]))
+        problems = check(summary(rec, Measures(rec)), solver)
+    return best(results), problems
+
+
+def time_floor(robot: Robot, q: np.ndarray, ticks: int) -> dict[str, float]:
+    model, data = robot.model, robot.model.createData()
+    frames = [robot.limbs[limb].frame_id for limb in LIMBS]
+    times = np.zeros(ticks)
+    for k in range(ticks):
+        start = time.perf_counter()
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pin.jacobianCenterOfMass(model, data, False)
+        for frame in frames:
+            pin.getFrameJacobian(model, data, frame, LWA)
+        times[k] = time.perf_counter() - start
+    return stats(times)
+
+
+def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, float], list[str]]:
+    """placo's own loop on the references of a wbqp run of the same task (see module doc)."""
+    import placo
+
+    os.environ.setdefault("ROS_PACKAGE_PATH", str(models_share()))
+    reference = run(task, robot, "fsem")  # where the references come from (not timed)
+    sc = reference.scenario
+    results, problems = [], []
+    for _ in range(repeats):
+        wrapper = placo.RobotWrapper(str(robot.urdf_path), placo.Flags.ignore_collisions)
+        solver = placo.KinematicsSolver(wrapper)
+        solver.enable_joint_limits(task.limits.position)
+        solver.enable_velocity_limits(task.limits.velocity)
+        solver.dt = task.dt
+        for joint in robot.locked_joints:
+            solver.mask_dof(joint)
+        wrapper.state.q = robot.full_configuration(robot.q_nominal)
+        wrapper.update_kinematics()
+        frames = {
+            limb: solver.add_frame_task(robot.limbs[limb].end_frame, np.eye(4)) for limb in LIMBS
+        }
+        com = solver.add_com_task(np.zeros(3))
+        com.configure("com", "soft", 1e3)
+        body = solver.add_orientation_task(robot.config.body_frame, np.eye(3))
+        body.configure("body", "soft", 1e3)
+        posture = solver.add_joints_task()
+        joints = [robot.model.names[j] for j in range(2, robot.model.njoints)]
+        posture.set_joints(dict(zip(joints, robot.q_nominal[7:], strict=True)))
+        posture.configure("posture", "soft", 1e-6)
+        body.R_world_frame = pin.XYZQUATToSE3(robot.q_nominal[:7]).rotation
+        T = len(reference.q)
+        times = np.zeros(T - 1)
+        drift = 0.0
+        held: dict[str, np.ndarray] = {}
+        for k in range(T - 1):
+            support = [f for i, f in enumerate(FEET) if reference.support[k + 1, i]]
+            targets = {limb: reference.target_ref[k + 1, i] for i, limb in enumerate(LIMBS)}
+            start = time.perf_counter()
+            for limb, task_ in frames.items():
+                if limb in support:
+                    if limb not in held:
+                        held[limb] = wrapper.get_T_world_frame(robot.limbs[limb].end_frame)
+                    task_.configure(limb, "hard", 1.0)
+                    task_.T_world_frame = held[limb]
+                elif np.all(np.isfinite(targets[limb])):
+                    held.pop(limb, None)
+                    T_target = wrapper.get_T_world_frame(robot.limbs[limb].end_frame)
+                    T_target[:3, 3] = targets[limb]
+                    task_.configure(limb, "soft", 1.0)
+                    task_.T_world_frame = T_target
+                else:
+                    held.pop(limb, None)
+                    task_.configure(limb, "soft", 1e2 if limb in HANDS else 1.0)
+            com.target_world = reference.com_ref[k + 1]
+            solver.solve(True)
+            wrapper.update_kinematics()
+            times[k] = time.perf_counter() - start
+            for limb in support:
+                now = wrapper.get_T_world_frame(robot.limbs[limb].end_frame)
+                drift = max(drift, float(np.linalg.norm(now[:3, 3] - held[limb][:3, 3])))
+        results.append(stats(times))
+        problems = [f"support drift {drift:.2e} m"] if drift > 1e-6 else []
+    del sc
+    return best(results), problems
+
+
+def bench(
+    tasks_dir: Path | None = None,
+    quick: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    tasks_dir = tasks_dir or _tasks_dir()
+    repeats = 1 if quick else 3
+    out: dict[str, Any] = {"stacks": {}, "scaling": [], "problems": {}}
+    for stack in stacks(tasks_dir):
+        task, robot = load_task(stack.task)
+        row: dict[str, dict[str, float]] = {}
+        say = progress or (lambda _: None)
+        say(f"{stack.name}: qp")
+        row["qp"], problems = time_wbqp(task, robot, "qp", repeats)
+        _note(out, stack.name, "qp", problems)
+        for backend in available_backends():
+            say(f"{stack.name}: qp cascade on {backend}")
+            row[f"qp-cascade[{backend}]"], problems = time_wbqp(
+                task, robot, "qp", 1, backend=backend, unconstrained_first=False
+            )
+            _note(out, stack.name, f"qp-cascade[{backend}]", problems)
+        say(f"{stack.name}: fsem")
+        row["fsem"], problems = time_wbqp(task, robot, "fsem", repeats)
+        _note(out, stack.name, "fsem", problems)
+        say(f"{stack.name}: placo")
+        row["placo"], problems = time_placo(task, robot, repeats)
+        _note(out, stack.name, "placo", problems)
+        row["floor"] = time_floor(robot, robot.q_nominal, 2000 if not quick else 300)
+        out["stacks"][stack.name] = row
+    out["machine"] = {
+        "python": platform.python_version(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "pinocchio": pin.__version__,
+    }
+    return out
+
+
+def _note(out: dict[str, Any], stack: str, solver: str, problems: list[str]) -> None:
+    if problems:
+        out["problems"][f"{stack}/{solver}"] = problems
+
+
+def _tasks_dir() -> Path:
+    for candidate in (ROOT / "tasks", Path(__file__).resolve().parent / "_data" / "tasks"):
+        if candidate.is_dir():
+            return candidate
+    return ROOT / "tasks"
