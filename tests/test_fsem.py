@@ -7,8 +7,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from wbqp.fast import damped_pinv
 from wbqp.kinematics import Kinematics, skew
-from wbqp.linalg import SIGMA_SAFE, damped_pinv
+from wbqp.linalg import SIGMA_SAFE
 from wbqp.robot import HANDS, LIMBS, Robot
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.tasks import Command
@@ -90,7 +91,7 @@ def test_J_fsem_matches_finite_differences_of_the_embedded_motion(robot: Robot, 
     w = pin.log3(R_plus @ R_minus.T) / (2 * eps)
     assert np.allclose(-J_1[3:] @ q1_dot, w, atol=1e-7)
     # and the solver builds the same J_fsem: its q_1' realises J_fsem q_1' = c_fsem,d
-    cmd = Command(
+    cmd = Command.of(
         base,
         (base,),
         {limb: np.zeros(6) for limb in others},
@@ -123,7 +124,7 @@ def test_fsem_meets_every_commanded_velocity_exactly(robot: Robot, support: str,
         embedded["left_hand"] = rng.normal(0, 0.2, 6)
         still = ("right_hand",)
     contacts = (base, other) if support == "double" else (base,)
-    cmd = Command(base, contacts, embedded, still, rng.normal(0, 0.05, 3), rng.normal(0, 0.2, 3))  # type: ignore[arg-type]
+    cmd = Command.of(base, contacts, embedded, still, rng.normal(0, 0.05, 3), rng.normal(0, 0.2, 3))  # type: ignore[arg-type]
     v = FsemSolver(robot).solve(kin, cmd, 0.005).v
     assert np.abs(kin.Jcom @ v - cmd.com_velocity).max() < 1e-9
     assert np.abs(kin.R_o @ v[3:6] - cmd.body_angular_velocity).max() < 1e-9

@@ -16,13 +16,12 @@ from wbqp.robot import FloatArray, LimbName, Robot
 
 
 class ContactKeeper:
-    def __init__(self, robot: Robot, newton_steps: int = 2) -> None:
+    def __init__(self, robot: Robot) -> None:
         self.model = robot.model
         self.data = robot.model.createData()
         self.limbs = robot.limbs
         self.q_min = robot.model.lowerPositionLimit
         self.q_max = robot.model.upperPositionLimit
-        self.newton_steps = newton_steps
 
     def hold(
         self,
@@ -31,31 +30,29 @@ class ContactKeeper:
         placements: dict[LimbName, pin.SE3],
         supports: tuple[LimbName, ...],
     ) -> FloatArray:
-        """q with the base limb re-anchored and the other support feet back in place."""
+        """q with the base limb re-anchored and the other support feet back in place.
+
+        One forward kinematics serves both: re-anchoring moves the whole robot by one rigid
+        transform C, so the other foot then sits at C M. One Newton step on its leg brings an
+        integration error of 1e-6 m to 1e-12 m."""
         model, data = self.model, self.data
         q = q.copy()
-        base_frame = self.limbs[base].frame_id
         pin.forwardKinematics(model, data, q)
-        actual = pin.updateFramePlacement(model, data, base_frame)
-        q[:7] = pin.SE3ToXYZQUAT(placements[base] * actual.inverse() * pin.XYZQUATToSE3(q[:7]))
+        actual = pin.updateFramePlacement(model, data, self.limbs[base].frame_id)
+        C = placements[base] * actual.inverse()
+        q[:7] = pin.SE3ToXYZQUAT(C * pin.XYZQUATToSE3(q[:7]))
         for foot in supports:
             if foot == base:
                 continue
             limb = self.limbs[foot]
-            for _ in range(self.newton_steps):
-                pin.forwardKinematics(model, data, q)
-                current = pin.updateFramePlacement(model, data, limb.frame_id)
-                error = pin.log6(current.actInv(placements[foot])).vector
-                if np.max(np.abs(error)) < 1e-13:
-                    break
-                pin.computeJointJacobians(model, data, q)
-                J = pin.getFrameJacobian(model, data, limb.frame_id, pin.LOCAL)[:, limb.idx_v]
-                q[limb.idx_q] += (
-                    np.linalg.solve(J, error)
-                    if J.shape[0] == J.shape[1]
-                    else np.linalg.lstsq(J, error, rcond=None)[0]
-                )
-                q[limb.idx_q] = np.clip(
-                    q[limb.idx_q], self.q_min[limb.idx_q], self.q_max[limb.idx_q]
-                )
+            current = C * pin.updateFramePlacement(model, data, limb.frame_id)
+            error = pin.log6(current.actInv(placements[foot])).vector
+            if np.max(np.abs(error)) < 1e-13:
+                continue
+            J = pin.computeFrameJacobian(model, data, q, limb.frame_id, pin.LOCAL)[:, limb.idx_v]
+            square = J.shape[0] == J.shape[1]
+            step = np.linalg.solve(J, error) if square else np.linalg.lstsq(J, error, rcond=None)[0]
+            q[limb.idx_q] = np.clip(
+                q[limb.idx_q] + step, self.q_min[limb.idx_q], self.q_max[limb.idx_q]
+            )
         return q

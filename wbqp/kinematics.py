@@ -50,7 +50,11 @@ class Kinematics:
         self.data = robot.model.createData()
         self.limbs: dict[LimbName, Limb] = robot.limbs
         self.q: FloatArray = robot.q_nominal.copy()
-        self._frame_J = {name: np.zeros((6, self.model.nv)) for name in self.limbs}
+        self._frames = [limb.frame_id for limb in self.limbs.values()]
+        self._index = {name: i for i, name in enumerate(self.limbs)}
+        self.Jf = np.zeros((len(self._frames), 6, self.model.nv))  # frame Jacobians, LIMBS order
+        self.positions = np.zeros((len(self._frames), 3))  # end-frame positions, LIMBS order
+        self.rotations = np.zeros((len(self._frames), 3, 3))  # end-frame orientations
         self.update(self.q)
 
     def update(self, q: FloatArray) -> None:
@@ -60,8 +64,11 @@ class Kinematics:
         pin.computeJointJacobians(model, data, q)  # runs forwardKinematics first
         pin.updateFramePlacements(model, data)
         pin.jacobianCenterOfMass(model, data, False)
-        for name, limb in self.limbs.items():
-            self._frame_J[name][:] = pin.getFrameJacobian(model, data, limb.frame_id, LWA)
+        for i, frame in enumerate(self._frames):
+            self.Jf[i] = pin.getFrameJacobian(model, data, frame, LWA)
+            placement = data.oMf[frame]
+            self.positions[i] = placement.translation
+            self.rotations[i] = placement.rotation
 
     # ---------------------------------------------------------------- body, CoM
     @property
@@ -106,11 +113,11 @@ class Kinematics:
 
     def frame_jacobian(self, limb: LimbName) -> FloatArray:
         """Whole-body Jacobian (6 x nv) of the end frame's world twist, x_i' = J v (Eq. 6)."""
-        return self._frame_J[limb]
+        return np.asarray(self.Jf[self._index[limb]])
 
     def J(self, limb: LimbName) -> FloatArray:
         """J_i = X_o ^oJ_i (6 x n_i): the end twist due to the limb's own joints (Eq. 5, 8)."""
-        return self._frame_J[limb][:, self.limbs[limb].idx_v]
+        return np.asarray(self.Jf[self._index[limb]][:, self.limbs[limb].idx_v])
 
     def Jc(self, limb: LimbName) -> FloatArray:
         """J_ci = R_o ^oJ_ci (3 x n_i): the CoM rate due to the limb's joints (Eq. 13, 14)."""

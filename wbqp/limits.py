@@ -11,6 +11,7 @@ A joint found outside its range may only move back towards it.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from wbqp.robot import FloatArray, Robot
 
@@ -28,30 +29,49 @@ class JointLimits:
         v_max = np.asarray(model.velocityLimit[6:], dtype=float)
         self.v_max = np.where(v_max > 0, v_max, np.inf)
         self.names = tuple(model.names[j] for j in range(2, model.njoints))
-        n = len(self.q_min)
-        self.lb, self.ub = np.empty(n), np.empty(n)
 
     def bounds(self, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-        """(lb, ub) on q' [rad/s] at configuration q; views into preallocated arrays."""
-        lb, ub = self.lb, self.ub
-        if self.velocity:
-            np.negative(self.v_max, out=lb)
-            ub[:] = self.v_max
-        else:
-            lb[:], ub[:] = -np.inf, np.inf
-        if self.position:
-            joints = q[7:]
-            below, above = joints - self.q_min, self.q_max - joints  # distances to the stops
-            np.maximum(lb, -below / dt, out=lb)
-            np.minimum(ub, above / dt, out=ub)
-            if self.braking > 0:
-                np.maximum(lb, -np.sqrt(2 * self.braking * np.maximum(below, 0.0)), out=lb)
-                np.minimum(ub, np.sqrt(2 * self.braking * np.maximum(above, 0.0)), out=ub)
-            np.maximum(ub, np.minimum(lb, 0.0), out=ub)  # outside the range: back towards it
-            np.minimum(lb, np.maximum(ub, 0.0), out=lb)
-        return lb, ub
+        """(lb, ub) on q' [rad/s] at configuration q (`joint_bounds`)."""
+        return joint_bounds(
+            q[7:],
+            dt,
+            self.q_min,
+            self.q_max,
+            self.v_max,
+            self.position,
+            self.velocity,
+            self.braking,
+        )
 
-    def active(self, x: FloatArray, tol: float = 1e-9) -> list[str]:
+    def active(self, x: FloatArray, lb: FloatArray, ub: FloatArray, tol: float = 1e-9) -> list[str]:
         """Names of the joints whose rate sits on a bound."""
-        hit = (x <= self.lb + tol) | (x >= self.ub - tol)
-        return [self.names[i] for i in np.flatnonzero(hit)]
+        hit = (x <= lb + tol) | (x >= ub - tol)
+        return [self.names[i] for i in np.flatnonzero(hit)] if hit.any() else []
+
+
+@njit(cache=True)
+def joint_bounds(
+    joints: np.ndarray,
+    dt: float,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    v_max: np.ndarray,
+    position: bool,
+    velocity: bool,
+    braking: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The module docstring's bounds, joint by joint."""
+    n = len(joints)
+    lb, ub = np.empty(n), np.empty(n)
+    for i in range(n):
+        lo, hi = (-v_max[i], v_max[i]) if velocity else (-np.inf, np.inf)
+        if position:
+            below, above = joints[i] - q_min[i], q_max[i] - joints[i]  # distances to the stops
+            lo, hi = max(lo, -below / dt), min(hi, above / dt)
+            if braking > 0:
+                lo = max(lo, -np.sqrt(2 * braking * max(below, 0.0)))
+                hi = min(hi, np.sqrt(2 * braking * max(above, 0.0)))
+            if lo > hi:  # outside the range: only back towards it
+                lo, hi = (hi, hi) if lo > 0 else (lo, lo)
+        lb[i], ub[i] = lo, hi
+    return lb, ub

@@ -191,6 +191,11 @@ class Robot:
         self.limbs = {name: self._limb(file, name, config.limbs[name]) for name in LIMBS}
         self._check_all_joints_assigned(file)
         self.soles = {name: Sole(s.x, s.y, s.z) for name, s in config.soles.items()}
+        width = max(len(limb.idx_v) for limb in self.limbs.values())
+        self.limb_ncols = np.array([len(self.limbs[n].idx_v) for n in LIMBS], dtype=np.int64)
+        self.limb_cols = np.zeros((len(LIMBS), width), dtype=np.int64)  # padded idx_v, LIMBS order
+        for i, name in enumerate(LIMBS):
+            self.limb_cols[i, : self.limb_ncols[i]] = self.limbs[name].idx_v
         self.total_mass_kg = float(sum(inertia.mass for inertia in model.inertias))
         # reduced -> full configuration map (the free-flyer's 7 entries come first in both)
         self._q_full_template = q_full

@@ -157,7 +157,7 @@ def run(
         )
         executed = u.copy()
         executed[:2] += eps  # Eq. (27): the CoM moves at u + eps
-        cmd = build_command(refs, kin, executed, task.controller.task_gain, dt)
+        cmd = build_command(refs, kin, executed)
         sol = solver.solve(kin, cmd, dt)
         v = sol.v
         if not sol.ok or not np.all(np.isfinite(v)):

@@ -24,7 +24,7 @@ import pinocchio as pin
 from wbqp.kinematics import Kinematics
 from wbqp.planning.footsteps import walk_duration
 from wbqp.planning.walk import WalkPlan
-from wbqp.robot import FEET, HANDS, FloatArray, LimbName, Robot
+from wbqp.robot import FEET, HANDS, LIMBS, FloatArray, LimbName, Robot
 from wbqp.taskfile import MotionPhase, TaskFile, WalkPhase
 
 GRAVITY = 9.81  # [m/s^2]
@@ -63,6 +63,33 @@ class References:
     still: tuple[LimbName, ...]  # hands with no target: joints held
     com_goal: FloatArray = field(default_factory=lambda: np.zeros(3))  # c_d at the phase end
     target_ends: dict[LimbName, pin.SE3] = field(default_factory=dict)  # where the phase puts them
+    # the same per limb in LIMBS order, for the compiled kernels (filled by Scenario.at)
+    roles: tuple[str, ...] = ()  # wbqp.tasks.ROLES
+    gains: FloatArray = field(default_factory=lambda: np.zeros(4))  # feedback gain [1/s], 0: none
+    body_gain: float = 0.0  # [1/s]
+    ref_pos: FloatArray = field(default_factory=lambda: np.zeros((4, 3)))
+    ref_rot: FloatArray = field(default_factory=lambda: np.tile(np.eye(3), (4, 1, 1)))
+    ref_twist: FloatArray = field(default_factory=lambda: np.zeros((4, 6)))
+
+    def fill_arrays(self, task_gain: float, dt: float) -> None:
+        roles = []
+        for i, limb in enumerate(LIMBS):
+            pose = self.poses.get(limb)
+            if limb == self.base_limb:
+                roles.append("base")
+            elif pose is None:
+                roles.append("still")
+            else:
+                contact = limb in self.support
+                roles.append(
+                    "contact" if contact else "target" if limb in self.targeted else "hold"
+                )
+                self.gains[i] = 1.0 / dt if contact else task_gain
+                self.ref_pos[i] = pose.placement.translation
+                self.ref_rot[i] = pose.placement.rotation
+                self.ref_twist[i] = pose.twist
+        self.roles = tuple(roles)
+        self.body_gain = task_gain
 
 
 def phase_duration(phase: MotionPhase | WalkPhase) -> float:
@@ -219,6 +246,7 @@ class Scenario:
             assert plan is not None
             refs = plan.at(index, t, self.dt, self.last_held)
         self._hold_supports(refs, kin)
+        refs.fill_arrays(self.task.controller.task_gain, self.dt)
         return refs
 
     def _hold_supports(self, refs: References, kin: Kinematics) -> None:

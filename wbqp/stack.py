@@ -68,7 +68,7 @@ class StackBuilder:
         self.B[:, self._base_cols] = kin.base_limb_body_map(cmd.base_limb)
         rows: dict[str, list[tuple[str, FloatArray, FloatArray]]] = {name: [] for name in LEVELS}
         for limb, twist in cmd.embedded.items():
-            role = cmd.names.get(limb, "target")
+            role = cmd.role(limb)
             level = {"contact": "contacts", "hold": "held"}.get(role, "targets")
             label = f"{role} {limb}"
             rows[level].append((label, self.reduce(kin.frame_jacobian(limb)), twist))

@@ -9,72 +9,100 @@ not drift.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
+from wbqp.fast import command_twists
 from wbqp.kinematics import Kinematics
-from wbqp.robot import FloatArray, LimbName
+from wbqp.robot import LIMBS, FloatArray, LimbName
 from wbqp.scenario import References
+
+ROLES = ("base", "contact", "hold", "target", "still")
 
 
 @dataclass
 class Command:
-    base_limb: LimbName
-    contacts: tuple[LimbName, ...]
-    embedded: dict[LimbName, FloatArray]
-    still: tuple[LimbName, ...]
-    com_velocity: FloatArray
-    body_angular_velocity: FloatArray
-    names: dict[LimbName, str] = field(default_factory=dict)  # what each embedded twist is for
+    """Per limb (LIMBS order): its role, and the desired twist of the embedded ones."""
+
+    base_index: int
+    roles: tuple[str, ...]  # ROLES, one per limb
+    twists: FloatArray  # (4, 6) world twists of the embedded limbs [m/s, rad/s]
+    com_velocity: FloatArray  # u (3,) [m/s]
+    body_angular_velocity: FloatArray  # w_o,d (3,) [rad/s]
+
+    def __post_init__(self) -> None:
+        self.embedded_mask = np.array([r in ("contact", "hold", "target") for r in self.roles])
+        self.still_mask = np.array([r == "still" for r in self.roles])
+
+    @classmethod
+    def of(
+        cls,
+        base_limb: LimbName,
+        contacts: tuple[LimbName, ...],
+        embedded: dict[LimbName, FloatArray],
+        still: tuple[LimbName, ...],
+        com_velocity: FloatArray,
+        body_angular_velocity: FloatArray,
+        names: dict[LimbName, str] | None = None,
+    ) -> Command:
+        """From limb names: `embedded` twists (contacts among them), `still` limbs."""
+        roles, twists = [], np.zeros((len(LIMBS), 6))
+        for i, limb in enumerate(LIMBS):
+            if limb == base_limb:
+                roles.append("base")
+            elif limb in embedded:
+                twists[i] = embedded[limb]
+                roles.append("contact" if limb in contacts else (names or {}).get(limb, "target"))
+            else:
+                roles.append("still")
+        return cls(
+            LIMBS.index(base_limb), tuple(roles), twists, com_velocity, body_angular_velocity
+        )
+
+    @property
+    def base_limb(self) -> LimbName:
+        return LIMBS[self.base_index]
+
+    @property
+    def contacts(self) -> tuple[LimbName, ...]:
+        return tuple(
+            limb for limb, r in zip(LIMBS, self.roles, strict=True) if r in ("base", "contact")
+        )
+
+    @property
+    def embedded(self) -> dict[LimbName, FloatArray]:
+        return {limb: self.twists[i] for i, limb in enumerate(LIMBS) if self.embedded_mask[i]}
+
+    @property
+    def still(self) -> tuple[LimbName, ...]:
+        return tuple(limb for i, limb in enumerate(LIMBS) if self.still_mask[i])
+
+    def role(self, limb: LimbName) -> str:
+        return self.roles[LIMBS.index(limb)]
 
 
 MAX_FEEDBACK = (0.5, 2.0)  # saturation of the feedback term [m/s], [rad/s]
 
 
-def _saturate(v: FloatArray, limit: float) -> FloatArray:
-    norm = float(np.linalg.norm(v))
-    return v if norm <= limit else v * (limit / norm)
-
-
-def pose_feedback_twist(
-    current: pin.SE3, reference: pin.SE3, reference_twist: FloatArray, gain: float
-) -> FloatArray:
-    """x_d' = x_ref' + sat(gain * [p_ref - p; log(R_ref R^T)]) (world frame) [m/s, rad/s].
-
-    The feedback saturates at MAX_FEEDBACK, far above what tracking errors of a reachable
-    target ask for, so an unreachable one is pushed towards steadily, not at any speed."""
-    twist = np.array(reference_twist, dtype=float)
-    twist[:3] += _saturate(gain * (reference.translation - current.translation), MAX_FEEDBACK[0])
-    twist[3:] += _saturate(
-        gain * pin.log3(reference.rotation @ current.rotation.T), MAX_FEEDBACK[1]
+def build_command(refs: References, kin: Kinematics, u: FloatArray) -> Command:
+    """The tick's `Command`: x_d' = x_ref' + sat(k [p_ref - p; log(R_ref R^T)]) for every
+    embedded limb, w_d = w_ref + sat(k log(R_ref R_o^T)) for the body, world frame. k is
+    refs.gains: 1/dt (a deadbeat correction of drift) for support feet that are not the base
+    limb, `controller.task_gain` for targets, held feet and the body. The feedback saturates
+    at MAX_FEEDBACK, far above what the tracking error of a reachable target asks for, so an
+    unreachable one is pushed towards steadily, not at any speed."""
+    twists, w_d = command_twists(
+        kin.positions,
+        kin.rotations,
+        refs.ref_pos,
+        refs.ref_rot,
+        refs.ref_twist,
+        refs.gains,
+        kin.R_o,
+        refs.body_rotation,
+        refs.body_angular_velocity,
+        refs.body_gain,
+        *MAX_FEEDBACK,
     )
-    return twist
-
-
-def rotation_feedback(
-    current: FloatArray, reference: FloatArray, reference_w: FloatArray, gain: float
-) -> FloatArray:
-    """w_d = w_ref + sat(gain * log(R_ref R^T)) (world frame) [rad/s]."""
-    return np.asarray(
-        reference_w + _saturate(gain * pin.log3(reference @ current.T), MAX_FEEDBACK[1])
-    )
-
-
-def build_command(
-    refs: References, kin: Kinematics, u: FloatArray, gain: float, dt: float
-) -> Command:
-    """The tick's `Command`: support feet other than the base limb are embedded with a
-    deadbeat correction (gain 1/dt) of their drift; targets and held feet with `gain` [1/s]."""
-    embedded: dict[LimbName, FloatArray] = {}
-    names: dict[LimbName, str] = {}
-    for limb, ref in refs.poses.items():
-        if limb == refs.base_limb:
-            continue
-        contact = limb in refs.support
-        k = 1.0 / dt if contact else gain
-        embedded[limb] = pose_feedback_twist(kin.placement(limb), ref.placement, ref.twist, k)
-        names[limb] = "contact" if contact else ("target" if limb in refs.targeted else "hold")
-    w_d = rotation_feedback(kin.R_o, refs.body_rotation, refs.body_angular_velocity, gain)
-    return Command(refs.base_limb, refs.support, embedded, refs.still, u, w_d, names)
+    return Command(LIMBS.index(refs.base_limb), refs.roles, twists, u, w_d)

@@ -24,8 +24,32 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from wbqp.robot import FloatArray
+
+
+@njit(cache=True)
+def posture_law(
+    c_d: np.ndarray,
+    c_d_dot: np.ndarray,
+    p_d: np.ndarray,
+    c: np.ndarray,
+    p_prev: np.ndarray,
+    c_ddot_prev: np.ndarray,
+    omega_n2: float,
+    kp: float,
+    kc: float,
+    dt: float,
+    u_prev: np.ndarray,
+    c_prev: np.ndarray,
+) -> np.ndarray:
+    """u = c_d' + k_c e_c - k_p (p_d - p_k(u)), solved for u (module docstring)."""
+    u = c_d_dot + kc * (c_d - c)
+    beta = kp / (omega_n2 * dt)
+    p_free = p_prev + (c[:2] - c_prev[:2]) + (c_ddot_prev[:2] + u_prev[:2] / dt) / omega_n2
+    u[:2] = (u[:2] - kp * (p_d - p_free)) / (1.0 + beta)
+    return np.asarray(u)
 
 
 @dataclass
@@ -48,12 +72,20 @@ class PostureController:
     ) -> FloatArray:
         """u (3,) [m/s] from the references, the CoM c, and the ZMP p_{k-1} and CoM
         acceleration c''_{k-1} measured one tick earlier; omega_n2 = g / c_z [1/s^2]."""
-        e_c = c_d - c
-        u = c_d_dot + self.kc * e_c
-        beta = self.kp / (omega_n2 * self.dt)
-        # u = c_d' + k_c e_c - k_p (p_d - p_k(u)), solved for u (module docstring)
-        moved = c[:2] - (self.c_prev[:2] if self.c_prev is not None else c[:2])
-        p_free = p_prev + moved + (c_ddot_prev[:2] + self.u_prev[:2] / self.dt) / omega_n2
-        u[:2] = (u[:2] - self.kp * (p_d - p_free)) / (1.0 + beta)
+        c_prev = c if self.c_prev is None else self.c_prev
+        u = posture_law(
+            c_d,
+            c_d_dot,
+            p_d,
+            c,
+            p_prev,
+            c_ddot_prev,
+            omega_n2,
+            self.kp,
+            self.kc,
+            self.dt,
+            self.u_prev,
+            c_prev,
+        )
         self.u_prev, self.c_prev = u, c.copy()
         return np.asarray(u)

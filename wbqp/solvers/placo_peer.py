@@ -73,7 +73,7 @@ class PlacoSolver:
                 task.configure(limb, "hard", 1.0)
             elif limb in cmd.embedded:
                 twist = cmd.embedded[limb]
-                role = "held" if cmd.names.get(limb) == "hold" else "target"
+                role = "held" if cmd.role(limb) == "hold" else "target"
                 task.configure(limb, "soft", WEIGHTS[role])
             else:
                 twist = np.zeros(6)

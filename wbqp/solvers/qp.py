@@ -10,10 +10,13 @@ The last level (posture, A = I) makes the solution unique. Every level's problem
 by construction (the level above's solution satisfies it), so when a backend fails on level
 k > 0 the solution of level k - 1 is kept: it honours every higher level and the limits.
 
-Shortcut (exact): the same hierarchy without bounds is solved first by nullspace
-projections. If its solution is inside the bounds it is the cascade's solution too (each
-level's bounded optimum can be no better than the unbounded one, and that one is
-feasible), and no QP is needed; otherwise the cascade runs on the backend. Set
+Shortcut (exact): the same hierarchy without bounds is solved first. If its solution is
+inside the bounds it is the cascade's solution too (each level's bounded optimum can be no
+better than the unbounded one, and that one is feasible), and no QP is needed; otherwise
+the cascade runs on the backend. When the stacked equalities have full row rank and no
+singular value under SIGMA_SAFE (the common case), every level is met and the hierarchy's
+solution is one projection, `wbqp.fast.qp_equality_solution`; otherwise it is found by
+nullspace projections level by level (`lexicographic_lstsq`). Set
 `qp.unconstrained_first: false` to always run the cascade.
 """
 
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from wbqp.fast import qp_equality_solution
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
 from wbqp.linalg import singular_damping
@@ -36,8 +40,8 @@ RANK_TOL = 1e-9  # relative singular-value cut of the nullspace projections
 
 def lexicographic_lstsq(levels: list[Level], n: int) -> tuple[FloatArray, list[float]]:
     """The strict-priority least-squares solution without bounds (nullspace projections), and
-    each level's damping lambda^2: the rule of `damped_pinv` applied to the level's singular
-    values in what the levels above leave free, zero away from singularities."""
+    each level's damping lambda^2: `wbqp.linalg.singular_damping` of the level's smallest
+    singular value in what the levels above leave free, zero away from singularities."""
     x = np.zeros(n)
     Z = np.eye(n)  # orthonormal basis of what the levels so far leave free
     damping = []
@@ -78,13 +82,35 @@ class QpSolver:
         self.unconstrained_first = unconstrained_first
         self.regularization = regularization
         self._stack: StackBuilder | None = None
+        self.q_nominal = robot.q_nominal[7:].copy()
+        self.cols, self.ncols = robot.limb_cols, robot.limb_ncols
 
     def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
+        lb, ub = self.limits.bounds(kin.q, dt)
+        if self.unconstrained_first:  # every level met at once, inside the bounds: done
+            x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
+            x_eq, v, ok = qp_equality_solution(
+                kin.Jf,
+                kin.Jcom,
+                kin.positions,
+                kin.r_o,
+                kin.R_o,
+                self.cols,
+                self.ncols,
+                cmd.base_index,
+                cmd.embedded_mask,
+                cmd.twists,
+                cmd.still_mask,
+                cmd.com_velocity,
+                cmd.body_angular_velocity,
+                x_posture,
+            )
+            if ok and np.all(x_eq >= lb) and np.all(x_eq <= ub):
+                return Solution(v, active=self.limits.active(x_eq, lb, ub))
         if self._stack is None or self._stack.kin is not kin:
             self._stack = StackBuilder(kin, self.posture_gain)
         stack = self._stack
         levels = stack.build(cmd)
-        lb, ub = self.limits.bounds(kin.q, dt)
         x: FloatArray | None
         cascade = False
         x, damping = lexicographic_lstsq(levels, stack.n)
@@ -106,7 +132,7 @@ class QpSolver:
                 if norm > MET:
                     unmet[label] = norm
         return Solution(
-            stack.velocity(x), unmet=unmet, active=self.limits.active(x), cascade=cascade
+            stack.velocity(x), unmet=unmet, active=self.limits.active(x, lb, ub), cascade=cascade
         )
 
     def _cascade(

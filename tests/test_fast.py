@@ -1,0 +1,100 @@
+"""The compiled kernels against numpy and pinocchio."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from wbqp.fast import cholesky, cholesky_solve, log3, qp_equality_solution, trace_inverse
+from wbqp.kinematics import Kinematics
+from wbqp.limits import JointLimits
+from wbqp.robot import Robot
+from wbqp.scenario import Scenario
+from wbqp.solvers.qp import lexicographic_lstsq
+from wbqp.stack import StackBuilder
+from wbqp.taskfile import load_task
+from wbqp.tasks import build_command
+
+from .conftest import TASKS, random_configuration
+
+
+def test_cholesky_solve_and_trace_inverse() -> None:
+    rng = np.random.default_rng(0)
+    for n in (3, 6, 26):
+        A = rng.normal(size=(n, n + 2))
+        G = A @ A.T
+        L, ok = cholesky(G)
+        assert ok and np.allclose(L @ L.T, G)
+        B = rng.normal(size=(n, 3))
+        assert np.allclose(cholesky_solve(L, B), np.linalg.solve(G, B))
+        assert trace_inverse(L) == pytest.approx(np.trace(np.linalg.inv(G)))
+        assert 1.0 / trace_inverse(L) <= np.linalg.eigvalsh(G)[0] + 1e-12  # the lower bound
+    _, ok = cholesky(np.diag([1.0, -1.0]))
+    assert not ok
+
+
+def test_log3_matches_pinocchio_at_all_angles() -> None:
+    rng = np.random.default_rng(1)
+    for theta in (0.0, 1e-9, 1e-4, 0.5, 2.0, np.pi - 1e-3, np.pi - 1e-7, np.pi):
+        axis = rng.normal(size=3)
+        R = pin.exp3(axis / np.linalg.norm(axis) * theta)
+        w, ref = log3(R), pin.log3(R)
+        assert np.allclose(pin.exp3(w), R, atol=1e-8), theta
+        if theta < np.pi - 1e-3:
+            assert np.allclose(w, ref, atol=1e-9)
+
+
+def test_equality_solution_is_the_lexicographic_one(robot: Robot) -> None:
+    """Every level met at once: the one projection equals the level-by-level solution."""
+    task, _ = load_task(
+        TASKS / ("stretch_arms.yaml" if robot.name == "talos" else "g1_stretch_arms.yaml")
+    )
+    rng = np.random.default_rng(2)
+    kin = Kinematics(robot)
+    scenario = Scenario(task, robot)
+    refs = scenario.at(0, kin)
+    for _ in range(5):
+        kin.update(random_configuration(robot, rng, spread=0.1))
+        cmd = build_command(refs, kin, rng.normal(0, 0.05, 3))
+        x_post = rng.normal(0, 0.1, robot.model.nv - 6)
+        x, v, ok = qp_equality_solution(
+            kin.Jf,
+            kin.Jcom,
+            kin.positions,
+            kin.r_o,
+            kin.R_o,
+            robot.limb_cols,
+            robot.limb_ncols,
+            cmd.base_index,
+            cmd.embedded_mask,
+            cmd.twists,
+            cmd.still_mask,
+            cmd.com_velocity,
+            cmd.body_angular_velocity,
+            x_post,
+        )
+        assert ok
+        stack = StackBuilder(kin, 1.0)
+        levels = stack.build(cmd)
+        levels[-1].b[:] = x_post
+        x_ref, damping = lexicographic_lstsq(levels, stack.n)
+        assert damping == [0.0] * len(levels)
+        assert np.allclose(x, x_ref, atol=1e-9)
+        assert np.allclose(v, stack.velocity(x_ref), atol=1e-9)
+
+
+def test_joint_bounds_keep_every_joint_in_range(talos: Robot) -> None:
+    limits = JointLimits(talos)
+    rng = np.random.default_rng(3)
+    q = talos.q_nominal.copy()
+    dt = 0.005
+    for _ in range(300):
+        lb, ub = limits.bounds(q, dt)
+        assert np.all(lb <= ub)
+        q[7:] += rng.uniform(lb, ub) * dt
+        assert np.all(q[7:] >= limits.q_min - 1e-12) and np.all(q[7:] <= limits.q_max + 1e-12)
+    outside = talos.q_nominal.copy()
+    outside[7] = limits.q_max[0] + 0.5  # a joint past its stop may only come back
+    lb, ub = limits.bounds(outside, dt)
+    assert ub[0] < 0 and lb[0] <= ub[0]

@@ -1,0 +1,340 @@
+"""The hot path's dense linear algebra, compiled with numba (one call per tick and solver).
+
+Small matrices (6 x 6 Gram matrices of limb Jacobians, a 26-row task stack) are handled by
+hand-written Cholesky factorisations: at these sizes LAPACK's call overhead dominates.
+Everything here is checked against numpy in tests/test_fast.py.
+
+Pseudoinverse of a full-row-rank J (m x n, m <= n): J^+ = J^T (J J^T)^-1, exact. Damping
+follows `wbqp.linalg.singular_damping` of the smallest singular value s_min; to avoid an
+eigen-decomposition every tick, s_min^2 is first bounded from below by
+1 / trace((J J^T)^-1) (>= lambda_min / m); only when that bound is under SIGMA_SAFE^2 is
+lambda_min computed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from wbqp.linalg import SIGMA_SAFE, singular_damping
+
+SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
+
+
+@njit(cache=True)
+def cholesky(G: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Lower-triangular L with L L^T = G, and whether G was positive definite."""
+    n = G.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = G[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if s <= 1e-300:
+            return L, False
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = G[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    return L, True
+
+
+@njit(cache=True)
+def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """X with (L L^T) X = B, B of shape (n, k)."""
+    n, k = B.shape
+    X = B.copy()
+    for c in range(k):
+        for i in range(n):
+            t = X[i, c]
+            for j in range(i):
+                t -= L[i, j] * X[j, c]
+            X[i, c] = t / L[i, i]
+        for i in range(n - 1, -1, -1):
+            t = X[i, c]
+            for j in range(i + 1, n):
+                t -= L[j, i] * X[j, c]
+            X[i, c] = t / L[i, i]
+    return X
+
+
+@njit(cache=True)
+def trace_inverse(L: np.ndarray) -> float:
+    """trace((L L^T)^-1) = ||L^-1||_F^2."""
+    n = L.shape[0]
+    total = 0.0
+    for c in range(n):  # column c of L^-1 by forward substitution
+        y = np.zeros(n)
+        for i in range(c, n):
+            t = 1.0 if i == c else 0.0
+            for j in range(c, i):
+                t -= L[i, j] * y[j]
+            y[i] = t / L[i, i]
+            total += y[i] * y[i]
+    return total
+
+
+@njit(cache=True)
+def damping(G: np.ndarray) -> tuple[float, np.ndarray, bool]:
+    """lambda^2 for the Gram matrix G = J J^T, its Cholesky factor with the damping added,
+    and whether the factorisation worked."""
+    L, ok = cholesky(G)
+    if ok and 1.0 / trace_inverse(L) >= SIGMA2:
+        return 0.0, L, True
+    lam_min = np.linalg.eigvalsh(G)[0]
+    lam2 = singular_damping(np.sqrt(max(lam_min, 0.0)))
+    n = G.shape[0]
+    Gd = G.copy()
+    for i in range(n):
+        Gd[i, i] += lam2
+    L, ok = cholesky(Gd)
+    return lam2, L, ok
+
+
+@njit(cache=True)
+def damped_pinv(J: np.ndarray) -> np.ndarray:
+    """J^T (J J^T + lambda^2 I)^-1 (module docstring), J of shape (m, n), m <= n."""
+    _, L, _ = damping(J @ J.T)
+    return cholesky_solve(L, J.copy()).T.copy()
+
+
+@njit(cache=True)
+def skew(r: np.ndarray) -> np.ndarray:
+    S = np.zeros((3, 3))
+    S[0, 1], S[0, 2], S[1, 0] = -r[2], r[1], r[2]
+    S[1, 2], S[2, 0], S[2, 1] = -r[0], -r[1], r[0]
+    return S
+
+
+@njit(cache=True)
+def log3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of R (the inverse of Rodrigues' formula)."""
+    cos = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
+    theta = np.arccos(cos)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-5:
+        return 0.5 * (1.0 + theta * theta / 6.0) * w
+    if np.pi - theta > 1e-5:
+        return theta / (2.0 * np.sin(theta)) * w
+    # near pi: from the diagonal of R = 2 a a^T - I
+    a = np.sqrt(np.maximum(0.5 * (np.diag(R) + 1.0), 0.0))
+    k = int(np.argmax(a))
+    for i in range(3):
+        if i != k:
+            a[i] = np.copysign(a[i], R[k, i] + R[i, k])
+    if w[k] < 0.0:
+        a = -a
+    return theta * a
+
+
+@njit(cache=True)
+def saturate(v: np.ndarray, limit: float) -> np.ndarray:
+    norm = np.sqrt(np.sum(v * v))
+    return v if norm <= limit else v * (limit / norm)
+
+
+@njit(cache=True)
+def feedback_twist(
+    p: np.ndarray,
+    R: np.ndarray,
+    p_ref: np.ndarray,
+    R_ref: np.ndarray,
+    ff: np.ndarray,
+    gain: float,
+    max_v: float,
+    max_w: float,
+) -> np.ndarray:
+    """ff + sat(gain [p_ref - p; log(R_ref R^T)]) [m/s, rad/s] (wbqp.tasks)."""
+    out = ff.copy()
+    out[:3] += saturate(gain * (p_ref - p), max_v)
+    out[3:] += saturate(gain * log3(R_ref @ R.T), max_w)
+    return out
+
+
+@njit(cache=True)
+def command_twists(
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    ref_pos: np.ndarray,
+    ref_rot: np.ndarray,
+    ref_twist: np.ndarray,
+    gains: np.ndarray,
+    R_o: np.ndarray,
+    body_rot: np.ndarray,
+    body_w: np.ndarray,
+    body_gain: float,
+    max_v: float,
+    max_w: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every limb's feedback twist (gain 0: none) and the body's (wbqp.tasks.build_command)."""
+    twists = np.zeros((positions.shape[0], 6))
+    for i in range(positions.shape[0]):
+        if gains[i] > 0.0:
+            twists[i] = feedback_twist(
+                positions[i],
+                rotations[i],
+                ref_pos[i],
+                ref_rot[i],
+                ref_twist[i],
+                gains[i],
+                max_v,
+                max_w,
+            )
+    w_d = body_w + saturate(body_gain * log3(body_rot @ R_o.T), max_w)
+    return twists, w_d
+
+
+@njit(cache=True)
+def base_map(J1: np.ndarray, r1: np.ndarray, r_o: np.ndarray, R_o: np.ndarray) -> np.ndarray:
+    """Eq. (16) with x_1' = 0: v[:6] = B q_1' (wbqp.kinematics.base_limb_body_map)."""
+    X = -J1.copy()
+    X[:3] -= skew(r1 - r_o) @ J1[3:]
+    B = np.empty_like(X)
+    B[:3] = R_o.T @ X[:3]
+    B[3:] = R_o.T @ X[3:]
+    return B
+
+
+@njit(cache=True)
+def fsem_rates(
+    Jf: np.ndarray,
+    Jcom: np.ndarray,
+    r: np.ndarray,
+    r_o: np.ndarray,
+    R_o: np.ndarray,
+    c: np.ndarray,
+    cols: np.ndarray,
+    ncols: np.ndarray,
+    base: int,
+    embedded: np.ndarray,
+    twists: np.ndarray,
+    u: np.ndarray,
+    w_d: np.ndarray,
+) -> np.ndarray:
+    """Eq. (16)-(24) (wbqp.solvers.fsem): the full velocity v (nv,).
+
+    Jf (L, 6, nv) world-aligned frame Jacobians, Jcom (3, nv), r (L, 3) end positions,
+    cols (L, k) each limb's velocity indices (ncols of them), embedded (L,) which limbs
+    are embedded with twists (L, 6); the others (but the base) keep their joints still."""
+    nv = Jcom.shape[1]
+    n1 = ncols[base]
+    c1 = cols[base, :n1]
+    J1 = np.ascontiguousarray(Jf[base][:, c1])
+    J_fsem = -J1[:3] + skew(c - r[base]) @ J1[3:] + np.ascontiguousarray(Jcom[:, c1])
+    c_fsem = u.copy()
+    n_limbs = Jf.shape[0]
+    pinvs = np.zeros((n_limbs, cols.shape[1], 6))
+    Xs = np.zeros((n_limbs, 6, 6))
+    for i in range(n_limbs):
+        if i == base or not embedded[i]:
+            continue
+        ci = cols[i, : ncols[i]]
+        Ji = np.ascontiguousarray(Jf[i][:, ci])
+        Jp = damped_pinv(Ji)
+        X = np.eye(6)
+        X[:3, 3:] = skew(r[base] - r[i])
+        JcJp = np.ascontiguousarray(Jcom[:, ci]) @ Jp
+        J_fsem += JcJp @ (X @ J1)
+        c_fsem -= JcJp @ twists[i]
+        pinvs[i, : ncols[i]] = Jp
+        Xs[i] = X
+    A = np.empty((6, n1))
+    A[:3] = J_fsem
+    A[3:] = -J1[3:]
+    b = np.empty(6)
+    b[:3] = c_fsem
+    b[3:] = w_d
+    q1 = damped_pinv(A) @ b  # Eq. (22)
+    v = np.zeros(nv)
+    v[c1] = q1
+    J1q1 = J1 @ q1
+    for i in range(n_limbs):
+        if i == base or not embedded[i]:
+            continue
+        ci = cols[i, : ncols[i]]
+        v[ci] = pinvs[i, : ncols[i]] @ (twists[i] + Xs[i] @ J1q1)  # Eq. (24)
+    v[:6] = base_map(J1, r[base], r_o, R_o) @ q1  # Eq. (16)
+    return v
+
+
+@njit(cache=True)
+def _reduce_into(A: np.ndarray, row: int, J: np.ndarray, B: np.ndarray, c1: np.ndarray) -> None:
+    """A[row : row + m] = J E, the whole-body Jacobian J with the base eliminated (wbqp.stack)."""
+    m = J.shape[0]
+    A[row : row + m] = J[:, 6:]
+    JB = J[:, :6] @ B
+    for k in range(len(c1)):
+        A[row : row + m, c1[k] - 6] += JB[:, k]
+
+
+@njit(cache=True)
+def qp_equality_solution(
+    Jf: np.ndarray,
+    Jcom: np.ndarray,
+    r: np.ndarray,
+    r_o: np.ndarray,
+    R_o: np.ndarray,
+    cols: np.ndarray,
+    ncols: np.ndarray,
+    base: int,
+    embedded: np.ndarray,
+    twists: np.ndarray,
+    still: np.ndarray,
+    u: np.ndarray,
+    w_d: np.ndarray,
+    x_posture: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The stack of wbqp.stack solved at once when every level can be met (wbqp.solvers.qp).
+
+    Returns joint rates x (n,), the full velocity v (nv,), and whether the stacked
+    equalities A x = b had full row rank with no singular value under SIGMA_SAFE: then
+    every level is met exactly, every level's damping is zero (a level's singular values
+    in what the levels above leave free are no smaller than the stack's), and the strict
+    hierarchy's solution is x_posture's projection: x = x_p + A^T (A A^T)^-1 (b - A x_p)."""
+    nv = Jcom.shape[1]
+    n = nv - 6
+    n1 = ncols[base]
+    c1 = cols[base, :n1]
+    J1 = np.ascontiguousarray(Jf[base][:, c1])
+    B = base_map(J1, r[base], r_o, R_o)
+    rows = 6  # CoM and body orientation
+    for i in range(Jf.shape[0]):
+        if i != base and embedded[i]:
+            rows += 6
+        elif still[i]:
+            rows += ncols[i]
+    if rows > n:
+        return np.zeros(n), np.zeros(nv), False
+    A = np.zeros((rows, n))
+    b = np.zeros(rows)
+    row = 0
+    for i in range(Jf.shape[0]):
+        if i != base and embedded[i]:
+            _reduce_into(A, row, Jf[i], B, c1)
+            b[row : row + 6] = twists[i]
+            row += 6
+    _reduce_into(A, row, Jcom, B, c1)
+    b[row : row + 3] = u
+    row += 3
+    for k in range(n1):
+        A[row : row + 3, c1[k] - 6] = -J1[3:, k]
+    b[row : row + 3] = w_d
+    row += 3
+    for i in range(Jf.shape[0]):
+        if still[i]:
+            for k in range(ncols[i]):
+                A[row, cols[i, k] - 6] = 1.0
+                row += 1
+    L, ok = cholesky(A @ A.T)
+    if not ok or 1.0 / trace_inverse(L) < SIGMA2:
+        return np.zeros(n), np.zeros(nv), False
+    residual = np.empty((rows, 1))
+    residual[:, 0] = b - A @ x_posture
+    x = x_posture + A.T @ cholesky_solve(L, residual)[:, 0]
+    v = np.empty(nv)
+    v[:6] = B @ x[c1 - 6]
+    v[6:] = x
+    return x, v, True
