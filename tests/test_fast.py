@@ -58,7 +58,8 @@ def test_equality_solution_is_the_lexicographic_one(robot: Robot) -> None:
         kin.update(random_configuration(robot, rng, spread=0.1))
         cmd = build_command(refs, kin, rng.normal(0, 0.05, 3))
         x_post = rng.normal(0, 0.1, robot.model.nv - 6)
-        x, v, ok = qp_equality_solution(
+        inf = np.full(len(x_post), np.inf)
+        x, v, status = qp_equality_solution(
             kin.Jf,
             kin.Jcom,
             kin.positions,
@@ -73,8 +74,10 @@ def test_equality_solution_is_the_lexicographic_one(robot: Robot) -> None:
             cmd.com_velocity,
             cmd.body_angular_velocity,
             x_post,
+            -inf,
+            inf,
         )
-        assert ok
+        assert status == 2
         stack = StackBuilder(kin, 1.0)
         levels = stack.build(cmd)
         levels[-1].b[:] = x_post

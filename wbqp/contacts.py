@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from wbqp.fast import reanchor
+from wbqp.kinematics import Kinematics
 from wbqp.robot import FloatArray, LimbName, Robot
 
 
@@ -22,6 +24,17 @@ class ContactKeeper:
         self.limbs = robot.limbs
         self.q_min = robot.model.lowerPositionLimit
         self.q_max = robot.model.upperPositionLimit
+        eye, zero = np.eye(3), np.zeros(3)
+        self._none = (
+            eye,
+            zero,
+            eye,
+            zero,
+            np.eye(6),
+            np.zeros(0, dtype=np.intp),
+            self.q_min,
+            self.q_max,
+        )
 
     def hold(
         self,
@@ -29,30 +42,44 @@ class ContactKeeper:
         base: LimbName,
         placements: dict[LimbName, pin.SE3],
         supports: tuple[LimbName, ...],
+        kin: Kinematics,
     ) -> FloatArray:
         """q with the base limb re-anchored and the other support feet back in place.
 
         One forward kinematics serves both: re-anchoring moves the whole robot by one rigid
-        transform C, so the other foot then sits at C M. One Newton step on its leg brings an
-        integration error of 1e-6 m to 1e-12 m."""
+        transform C, so the other foot then sits at C M. One Newton step on its leg, with the
+        leg's world-aligned Jacobian of this tick (`kin`, one step of 1e-3 rad away), brings
+        an integration error of 1e-6 m under 1e-10 m."""
         model, data = self.model, self.data
-        q = q.copy()
         pin.forwardKinematics(model, data, q)
         actual = pin.updateFramePlacement(model, data, self.limbs[base].frame_id)
-        C = placements[base] * actual.inverse()
-        q[:7] = pin.SE3ToXYZQUAT(C * pin.XYZQUATToSE3(q[:7]))
-        for foot in supports:
-            if foot == base:
-                continue
-            limb = self.limbs[foot]
-            current = C * pin.updateFramePlacement(model, data, limb.frame_id)
-            error = pin.log6(current.actInv(placements[foot])).vector
-            if np.max(np.abs(error)) < 1e-13:
-                continue
-            J = pin.computeFrameJacobian(model, data, q, limb.frame_id, pin.LOCAL)[:, limb.idx_v]
-            square = J.shape[0] == J.shape[1]
-            step = np.linalg.solve(J, error) if square else np.linalg.lstsq(J, error, rcond=None)[0]
-            q[limb.idx_q] = np.clip(
-                q[limb.idx_q] + step, self.q_min[limb.idx_q], self.q_max[limb.idx_q]
+        anchor = placements[base]
+        others = [foot for foot in supports if foot != base]
+        if not others:
+            return reanchor(
+                q,
+                actual.rotation,
+                actual.translation,
+                anchor.rotation,
+                anchor.translation,
+                *self._none,
             )
-        return q
+        foot = others[0]
+        limb = self.limbs[foot]
+        current = pin.updateFramePlacement(model, data, limb.frame_id)
+        target = placements[foot]
+        return reanchor(
+            q,
+            actual.rotation,
+            actual.translation,
+            anchor.rotation,
+            anchor.translation,
+            current.rotation,
+            current.translation,
+            target.rotation,
+            target.translation,
+            kin.J(foot),
+            limb.idx_q,
+            self.q_min,
+            self.q_max,
+        )

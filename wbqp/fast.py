@@ -265,7 +265,7 @@ def _reduce_into(A: np.ndarray, row: int, J: np.ndarray, B: np.ndarray, c1: np.n
     """A[row : row + m] = J E, the whole-body Jacobian J with the base eliminated (wbqp.stack)."""
     m = J.shape[0]
     A[row : row + m] = J[:, 6:]
-    JB = J[:, :6] @ B
+    JB = np.ascontiguousarray(J[:, :6]) @ B
     for k in range(len(c1)):
         A[row : row + m, c1[k] - 6] += JB[:, k]
 
@@ -286,14 +286,18 @@ def qp_equality_solution(
     u: np.ndarray,
     w_d: np.ndarray,
     x_posture: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, bool]:
+    lb: np.ndarray,
+    ub: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, int]:
     """The stack of wbqp.stack solved at once when every level can be met (wbqp.solvers.qp).
 
-    Returns joint rates x (n,), the full velocity v (nv,), and whether the stacked
-    equalities A x = b had full row rank with no singular value under SIGMA_SAFE: then
-    every level is met exactly, every level's damping is zero (a level's singular values
-    in what the levels above leave free are no smaller than the stack's), and the strict
-    hierarchy's solution is x_posture's projection: x = x_p + A^T (A A^T)^-1 (b - A x_p)."""
+    Returns joint rates x (n,), the full velocity v (nv,), and a status: 0 when the stacked
+    equalities A x = b have a singular value under SIGMA_SAFE (or more rows than columns),
+    1 when x leaves the bounds [lb, ub], 2 when x is the answer. With full row rank and no
+    small singular value every level is met exactly, every level's damping is zero (a
+    level's singular values in what the levels above leave free are no smaller than the
+    stack's), and the strict hierarchy's solution is x_posture's projection:
+    x = x_p + A^T (A A^T)^-1 (b - A x_p)."""
     nv = Jcom.shape[1]
     n = nv - 6
     n1 = ncols[base]
@@ -307,7 +311,7 @@ def qp_equality_solution(
         elif still[i]:
             rows += ncols[i]
     if rows > n:
-        return np.zeros(n), np.zeros(nv), False
+        return np.zeros(n), np.zeros(nv), 0
     A = np.zeros((rows, n))
     b = np.zeros(rows)
     row = 0
@@ -330,11 +334,89 @@ def qp_equality_solution(
                 row += 1
     L, ok = cholesky(A @ A.T)
     if not ok or 1.0 / trace_inverse(L) < SIGMA2:
-        return np.zeros(n), np.zeros(nv), False
+        return np.zeros(n), np.zeros(nv), 0
     residual = np.empty((rows, 1))
     residual[:, 0] = b - A @ x_posture
-    x = x_posture + A.T @ cholesky_solve(L, residual)[:, 0]
+    x = x_posture + np.ascontiguousarray(A.T) @ cholesky_solve(L, residual)[:, 0]
     v = np.empty(nv)
     v[:6] = B @ x[c1 - 6]
     v[6:] = x
-    return x, v, True
+    inside = np.all(x >= lb) and np.all(x <= ub)
+    return x, v, 2 if inside else 1
+
+
+@njit(cache=True)
+def quat_to_rotation(x: float, y: float, z: float, w: float) -> np.ndarray:
+    n = np.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+@njit(cache=True)
+def rotation_to_quat(R: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) with w >= 0 (Shepperd's method)."""
+    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    if trace > 0.0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        q = np.array(
+            [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+        )
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = np.array(
+            [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
+        )
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = np.array(
+            [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+        )
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = np.array(
+            [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
+        )
+    return q if q[3] >= 0.0 else -q
+
+
+@njit(cache=True)
+def reanchor(
+    q: np.ndarray,
+    base_R: np.ndarray,
+    base_p: np.ndarray,
+    base_ref_R: np.ndarray,
+    base_ref_p: np.ndarray,
+    foot_R: np.ndarray,
+    foot_p: np.ndarray,
+    foot_ref_R: np.ndarray,
+    foot_ref_p: np.ndarray,
+    J_foot: np.ndarray,
+    foot_idx: np.ndarray,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+) -> np.ndarray:
+    """wbqp.contacts.ContactKeeper.hold after its forward kinematics: the free-flyer moved by
+    C = M_ref M^-1 of the base limb, and one Newton step of the other support foot's leg
+    (foot_idx empty: single support)."""
+    out = q.copy()
+    R_C = base_ref_R @ base_R.T
+    p_C = base_ref_p - R_C @ base_p
+    R_b = quat_to_rotation(q[3], q[4], q[5], q[6])
+    out[:3] = R_C @ q[:3] + p_C
+    out[3:7] = rotation_to_quat(R_C @ R_b)
+    if len(foot_idx) > 0:
+        R = R_C @ foot_R
+        error = np.empty(6)
+        error[:3] = foot_ref_p - (R_C @ foot_p + p_C)
+        error[3:] = log3(foot_ref_R @ R.T)
+        step = np.linalg.solve(J_foot, error)
+        for k in range(len(foot_idx)):
+            i = foot_idx[k]
+            out[i] = min(max(out[i] + step[k], q_min[i]), q_max[i])
+    return out

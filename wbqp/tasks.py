@@ -10,6 +10,7 @@ not drift.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -19,6 +20,13 @@ from wbqp.robot import LIMBS, FloatArray, LimbName
 from wbqp.scenario import References
 
 ROLES = ("base", "contact", "hold", "target", "still")
+
+
+@cache
+def role_masks(roles: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Which limbs are embedded (contact, hold, target) and which are held still."""
+    embedded = np.array([r in ("contact", "hold", "target") for r in roles])
+    return embedded, np.array([r == "still" for r in roles])
 
 
 @dataclass
@@ -32,8 +40,7 @@ class Command:
     body_angular_velocity: FloatArray  # w_o,d (3,) [rad/s]
 
     def __post_init__(self) -> None:
-        self.embedded_mask = np.array([r in ("contact", "hold", "target") for r in self.roles])
-        self.still_mask = np.array([r == "still" for r in self.roles])
+        self.embedded_mask, self.still_mask = role_masks(self.roles)
 
     @classmethod
     def of(

@@ -89,7 +89,7 @@ class QpSolver:
         lb, ub = self.limits.bounds(kin.q, dt)
         if self.unconstrained_first:  # every level met at once, inside the bounds: done
             x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
-            x_eq, v, ok = qp_equality_solution(
+            x_eq, v, status = qp_equality_solution(
                 kin.Jf,
                 kin.Jcom,
                 kin.positions,
@@ -104,8 +104,10 @@ class QpSolver:
                 cmd.com_velocity,
                 cmd.body_angular_velocity,
                 x_posture,
+                lb,
+                ub,
             )
-            if ok and np.all(x_eq >= lb) and np.all(x_eq <= ub):
+            if status == 2:
                 return Solution(v, active=self.limits.active(x_eq, lb, ub))
         if self._stack is None or self._stack.kin is not kin:
             self._stack = StackBuilder(kin, self.posture_gain)
