@@ -159,9 +159,11 @@ def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, fl
                     T_target[:3, 3] = targets[limb]
                     task_.configure(limb, "soft", 1.0)
                     task_.T_world_frame = T_target
-                else:
-                    held.pop(limb, None)
+                else:  # a foot or hand with no target: held where it is
+                    if limb not in held:
+                        held[limb] = wrapper.get_T_world_frame(robot.limbs[limb].end_frame)
                     task_.configure(limb, "soft", 1e2 if limb in HANDS else 1.0)
+                    task_.T_world_frame = held[limb]
             com.target_world = reference.com_ref[k + 1]
             solver.solve(True)
             wrapper.update_kinematics()

@@ -10,6 +10,7 @@ from typing import Any
 
 import click
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from wbqp.control.stability import GainReport, exact_stable
@@ -356,12 +357,12 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
     for name, row in result["stacks"].items():
         table = Table(title=name)
         for column in ("solver", "median [us]", "p95 [us]", "/ placo", "/ floor"):
-            table.add_column(column.replace("[", "\\["), justify="right")
+            table.add_column(escape(column), justify="right")
         placo, floor = row["placo"]["tick_us_median"], row["floor"]["tick_us_median"]
         for solver, figures in row.items():
             median = figures["tick_us_median"]
             table.add_row(
-                solver,
+                escape(solver),
                 f"{median:.1f}",
                 f"{figures['tick_us_p95']:.1f}",
                 f"{median / placo:.2f}",
@@ -369,7 +370,7 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
             )
         out.print(table)
     for where, problems in result["problems"].items():
-        out.print(f"[yellow]{where}[/]: {'; '.join(problems)}")
+        out.print(f"[yellow]{escape(where)}[/]: {'; '.join(problems)}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,41 @@
+"""The bench's pieces on a short task: timings are figures, never assertions; the checks of
+the timed runs are."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from wbqp.bench import check, stats, time_floor, time_placo, time_wbqp
+from wbqp.taskfile import load_task
+
+from .conftest import write_task
+
+SHORT = """\
+name: short
+robot: talos
+dt: 0.005
+phases:
+  - duration: 0.3
+    support: double
+    targets:
+      - {limb: left_hand, offset: [0.05, 0.0, 0.05]}
+"""
+
+
+def test_bench_pieces_time_and_check(tmp_path: Path) -> None:
+    task, robot = load_task(write_task(tmp_path, SHORT))
+    for solver in ("qp", "fsem"):
+        figures, problems = time_wbqp(task, robot, solver, 1)
+        assert set(figures) == {"tick_us_median", "tick_us_p95"} and figures["tick_us_median"] > 0
+        assert problems == []
+    figures, problems = time_placo(task, robot, 1)
+    assert figures["tick_us_median"] > 0 and problems == []
+    assert time_floor(robot, robot.q_nominal, 100)["tick_us_median"] > 0
+
+
+def test_check_names_what_a_timed_run_broke() -> None:
+    fine = {"failures": 0, "max_support_drift_m": 1e-9, "max_joint_limit_violation_rad": 0.0}
+    assert check(fine, "qp") == []
+    broken = {"failures": 2, "max_support_drift_m": 1e-3, "max_joint_limit_violation_rad": 1e-3}
+    assert len(check(broken, "qp")) == 3 and len(check(broken, "fsem")) == 2
+    assert stats(__import__("numpy").ones(50) * 1e-5)["tick_us_median"] == 10.0
