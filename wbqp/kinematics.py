@@ -55,6 +55,9 @@ class Kinematics:
         self.Jf = np.zeros((len(self._frames), 6, self.model.nv))  # frame Jacobians, LIMBS order
         self.positions = np.zeros((len(self._frames), 3))  # end-frame positions, LIMBS order
         self.rotations = np.zeros((len(self._frames), 3, 3))  # end-frame orientations
+        # pinocchio hands out references into `data`: held once, read after every update
+        self._oMf = [self.data.oMf[frame] for frame in self._frames]
+        self._oMb = self.data.oMi[1]
         self.update(self.q)
 
     def update(self, q: FloatArray) -> None:
@@ -66,18 +69,18 @@ class Kinematics:
         pin.jacobianCenterOfMass(model, data, False)
         for i, frame in enumerate(self._frames):
             self.Jf[i] = pin.getFrameJacobian(model, data, frame, LWA)
-            placement = data.oMf[frame]
+            placement = self._oMf[i]
             self.positions[i] = placement.translation
             self.rotations[i] = placement.rotation
 
     # ---------------------------------------------------------------- body, CoM
     @property
     def R_o(self) -> FloatArray:
-        return np.asarray(self.data.oMi[1].rotation)
+        return np.asarray(self._oMb.rotation)
 
     @property
     def r_o(self) -> FloatArray:
-        return np.asarray(self.data.oMi[1].translation)
+        return np.asarray(self._oMb.translation)
 
     @property
     def c(self) -> FloatArray:

@@ -169,10 +169,7 @@ def run(
         rec.cascade_ticks += sol.cascade
         for joint in sol.active:
             rec.active_limits[joint] = rec.active_limits.get(joint, 0) + 1
-        placements = {limb: ref.placement for limb, ref in refs.poses.items()}
-        q_next = contacts.hold(
-            pin.integrate(model, q, v * dt), refs.base_limb, placements, refs.support, kin
-        )
+        q_next = contacts.hold(pin.integrate(model, q, v * dt), refs, kin)
         rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
         if not np.all(np.isfinite(q_next)):
             rec.aborted = True

@@ -75,19 +75,18 @@ class References:
         roles = []
         for i, limb in enumerate(LIMBS):
             pose = self.poses.get(limb)
+            if pose is None:
+                roles.append("still")
+                continue
+            self.ref_pos[i] = pose.placement.translation
+            self.ref_rot[i] = pose.placement.rotation
+            self.ref_twist[i] = pose.twist
             if limb == self.base_limb:
                 roles.append("base")
-            elif pose is None:
-                roles.append("still")
-            else:
-                contact = limb in self.support
-                roles.append(
-                    "contact" if contact else "target" if limb in self.targeted else "hold"
-                )
-                self.gains[i] = 1.0 / dt if contact else task_gain
-                self.ref_pos[i] = pose.placement.translation
-                self.ref_rot[i] = pose.placement.rotation
-                self.ref_twist[i] = pose.twist
+                continue
+            contact = limb in self.support
+            roles.append("contact" if contact else "target" if limb in self.targeted else "hold")
+            self.gains[i] = 1.0 / dt if contact else task_gain
         self.roles = tuple(roles)
         self.body_gain = task_gain
 
