@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from wbqp.bench import check, stats, time_floor, time_placo, time_wbqp
+from wbqp.bench import check, stats, time_floor, time_placo, time_planning, time_wbqp
 from wbqp.taskfile import load_task
 
 from .conftest import write_task
@@ -31,6 +31,8 @@ def test_bench_pieces_time_and_check(tmp_path: Path) -> None:
     figures, problems = time_placo(task, robot, 1)
     assert figures["tick_us_median"] > 0 and problems == []
     assert time_floor(robot, robot.q_nominal, 100)["tick_us_median"] > 0
+    planning = time_planning(robot, repeats=2)
+    assert planning["walk_s"] >= 10.0 and planning["plan_ms_median"] > 0
 
 
 def test_check_names_what_a_timed_run_broke() -> None:

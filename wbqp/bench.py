@@ -177,6 +177,25 @@ def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, fl
     return best(results), problems
 
 
+def time_planning(robot: Robot, repeats: int = 20) -> dict[str, float]:
+    """Planning about 10 s of walking (footsteps, ZMP, CoM) from the nominal stance."""
+    from wbqp.planning.footsteps import walk_duration
+    from wbqp.planning.walk import WalkPlan
+    from wbqp.taskfile import WalkConfig
+
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_nominal)
+    feet = {foot: pin.SE3(data.oMf[robot.limbs[foot].frame_id]) for foot in FEET}
+    com = pin.centerOfMass(robot.model, data, robot.q_nominal).copy()
+    config = WalkConfig(distance=1.35, step_length=0.15)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        WalkPlan(config, robot, feet, com, "left_foot")
+        times.append(time.perf_counter() - start)
+    return {"walk_s": walk_duration(config), "plan_ms_median": float(np.median(times) * 1e3)}
+
+
 def bench(
     tasks_dir: Path | None = None,
     quick: bool = False,
@@ -206,6 +225,7 @@ def bench(
         _note(out, stack.name, "placo", problems)
         row["floor"] = time_floor(robot, robot.q_nominal, 2000 if not quick else 300)
         out["stacks"][stack.name] = row
+    out["planning"] = time_planning(load_task(tasks_dir / "walk.yaml")[1])
     out["machine"] = {
         "python": platform.python_version(),
         "processor": platform.processor() or platform.machine(),

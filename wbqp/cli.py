@@ -369,6 +369,8 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
                 f"{median / floor:.1f}",
             )
         out.print(table)
+    plan = result["planning"]
+    out.print(f"planning {plan['walk_s']:.1f} s of walking: {plan['plan_ms_median']:.1f} ms")
     for where, problems in result["problems"].items():
         out.print(f"[yellow]{escape(where)}[/]: {'; '.join(problems)}")
 

@@ -53,6 +53,11 @@ def _particular(P: Polynomial, omega2: float) -> Polynomial:
     return out
 
 
+def _coef(P: Polynomial) -> FloatArray:
+    """Coefficients for np.polyval (highest power first)."""
+    return np.asarray(P.coef[::-1], dtype=float)
+
+
 @dataclass
 class LipmPlan:
     """Piecewise ZMP reference and CoM reference over segments starting at `t0` (2 axes)."""
@@ -66,6 +71,14 @@ class LipmPlan:
     omega: float
     c_z: float  # [m]
 
+    def __post_init__(self) -> None:
+        # coefficients (highest power first) of c_p, c_p', c_p'' and p_d per segment and axis,
+        # for np.polyval: Polynomial objects are slow to evaluate tick after tick
+        self._c = [
+            [[_coef(P), _coef(P.deriv(1)), _coef(P.deriv(2))] for P in seg] for seg in self.com
+        ]
+        self._p = [[_coef(P) for P in seg] for seg in self.zmp]
+
     def _segment(self, t: float) -> tuple[int, float]:
         j = int(np.searchsorted(self.t0, t, side="right")) - 1
         j = min(max(j, 0), len(self.t0) - 1)
@@ -73,7 +86,7 @@ class LipmPlan:
 
     def zmp_at(self, t: float) -> FloatArray:
         j, tau = self._segment(t)
-        return np.array([self.zmp[j][i](tau) for i in range(2)])
+        return np.array([np.polyval(self._p[j][i], tau) for i in range(2)])
 
     def com_at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """c_d, c_d', c_d'' (3,) at time t [s]; z constant at c_z."""
@@ -82,11 +95,11 @@ class LipmPlan:
         ea, eb = np.exp(w * (tau - T)), np.exp(-w * tau)
         c, v, a = np.zeros(3), np.zeros(3), np.zeros(3)
         for i in range(2):
-            P = self.com[j][i]
+            P, dP, ddP = self._c[j][i]
             A, B = self.A[j, i], self.B[j, i]
-            c[i] = P(tau) + A * ea + B * eb
-            v[i] = P.deriv(1)(tau) + w * (A * ea - B * eb)
-            a[i] = P.deriv(2)(tau) + w * w * (A * ea + B * eb)
+            c[i] = np.polyval(P, tau) + A * ea + B * eb
+            v[i] = np.polyval(dP, tau) + w * (A * ea - B * eb)
+            a[i] = np.polyval(ddP, tau) + w * w * (A * ea + B * eb)
         c[2] = self.c_z
         return c, v, a
 
