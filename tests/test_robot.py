@@ -111,3 +111,32 @@ def test_task_with_a_bad_robot_config_exits_2(
     assert main(["run", str(task), "--quiet"]) == 2
     message = capsys.readouterr().err
     assert "limbs.left_hand.end_frame" in message and "'nope'" in message
+
+
+def test_body_joints_are_moved_by_the_qp_and_held_by_fsem(tmp_path: Path) -> None:
+    """talos_full: torso, head and grippers free. FSEM holds them (the paper's body); the
+    QP's lowest level may move them; both keep the feet and meet the targets."""
+    from wbqp.kinematics import Kinematics
+    from wbqp.run import run
+    from wbqp.scenario import Scenario
+    from wbqp.solvers.fsem import FsemSolver
+    from wbqp.taskfile import load_task
+    from wbqp.tasks import build_command
+
+    robot = load_robot("talos_full")
+    assert robot.model.nv == 38
+    task, robot = load_task(
+        write_task(
+            tmp_path,
+            "robot: talos_full\ndt: 0.005\nphases:\n  - duration: 0.5\n    targets:\n"
+            "      - {limb: left_hand, offset: [0.08, 0.0, 0.05]}\n",
+        )
+    )
+    kin = Kinematics(robot)
+    cmd = build_command(Scenario(task, robot).at(0, kin), kin, np.array([0.01, 0.0, 0.0]))
+    v = FsemSolver(robot).solve(kin, cmd, task.dt).v
+    body = [robot.model.idx_vs[robot.model.getJointId(j)] for j in robot.config.body_joints]
+    assert np.all(v[body] == 0.0)
+    assert np.abs(kin.Jcom @ v - cmd.com_velocity).max() < 1e-9
+    rec = run(task, robot, "qp")
+    assert rec.failures == 0

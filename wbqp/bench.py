@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import platform
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -177,6 +178,34 @@ def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, fl
     return best(results), problems
 
 
+SCALING_ROBOTS = ("g1", "talos", "g1_full", "talos_full")
+SCALING_TASK = """\
+name: scaling_{robot}
+robot: {robot}
+dt: 0.005
+phases:
+  - duration: 1.5
+    support: double
+    targets:
+      - {{limb: left_hand, offset: [0.1, 0.0, 0.05]}}
+      - {{limb: right_hand, offset: [0.1, 0.0, 0.05]}}
+"""
+
+
+def scaling(repeats: int) -> list[dict[str, Any]]:
+    """The QP and FSEM ticks on one motion (hands forward) for robots of growing nv."""
+    rows = []
+    with tempfile.TemporaryDirectory() as folder:
+        for name in SCALING_ROBOTS:
+            path = Path(folder) / f"{name}.yaml"
+            path.write_text(SCALING_TASK.format(robot=name))
+            task, robot = load_task(path)
+            qp, _ = time_wbqp(task, robot, "qp", repeats)
+            fsem, _ = time_wbqp(task, robot, "fsem", repeats)
+            rows.append({"robot": name, "nv": robot.model.nv, "qp": qp, "fsem": fsem})
+    return rows
+
+
 def time_planning(robot: Robot, repeats: int = 20) -> dict[str, float]:
     """Planning about 10 s of walking (footsteps, ZMP, CoM) from the nominal stance."""
     from wbqp.planning.footsteps import walk_duration
@@ -225,6 +254,7 @@ def bench(
         _note(out, stack.name, "placo", problems)
         row["floor"] = time_floor(robot, robot.q_nominal, 2000 if not quick else 300)
         out["stacks"][stack.name] = row
+    out["scaling"] = scaling(repeats)
     out["planning"] = time_planning(load_task(tasks_dir / "walk.yaml")[1])
     out["machine"] = {
         "python": platform.python_version(),

@@ -369,6 +369,9 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
                 f"{median / floor:.1f}",
             )
         out.print(table)
+    for row in result["scaling"]:
+        qp, fsem = row["qp"]["tick_us_median"], row["fsem"]["tick_us_median"]
+        out.print(f"scaling: {row['robot']} (nv {row['nv']}): qp {qp:.1f} us, fsem {fsem:.1f} us")
     plan = result["planning"]
     out.print(f"planning {plan['walk_s']:.1f} s of walking: {plan['plan_ms_median']:.1f} ms")
     for where, problems in result["problems"].items():

@@ -66,6 +66,9 @@ class RobotConfig(StrictModel):
     body_frame: str
     limbs: dict[LimbName, LimbConfig]
     locked_joints: list[str] = Field(default_factory=list)
+    body_joints: list[str] = Field(
+        default_factory=list
+    )  # in no limb: the QP moves them, FSEM holds them
     nominal: NominalConfig = NominalConfig()
     soles: dict[FootName, SoleConfig]
 
@@ -287,7 +290,7 @@ class Robot:
                 )
             joints.append(joint)
         for joint in chain_names:
-            if joint not in joints:
+            if joint not in joints and joint not in self.config.body_joints:
                 raise RobotConfigError(
                     file,
                     f"{path}.joints",
@@ -316,14 +319,17 @@ class Robot:
 
     def _check_all_joints_assigned(self, file: Path) -> None:
         assigned = {j for limb in self.limbs.values() for j in limb.joint_names}
+        assigned |= set(self.config.body_joints)
+        for i, name in enumerate(self.config.body_joints):
+            self._check_joint(file, f"body_joints[{i}]", name)
         for j in range(2, self.model.njoints):
             name = self.model.names[j]
             if name not in assigned:
                 raise RobotConfigError(
                     file,
                     "locked_joints",
-                    f"joint {name!r} neither locked nor in a limb",
-                    "every joint either locked or listed in a limb",
+                    f"joint {name!r} neither locked, in a limb, nor a body joint",
+                    "every joint locked, listed in a limb, or in body_joints",
                 )
 
     def _place_on_ground(self, file: Path, q: FloatArray) -> FloatArray:
