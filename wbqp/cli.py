@@ -5,8 +5,9 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import click
 from rich.console import Console
@@ -32,6 +33,12 @@ def app() -> None:
 
 
 task_argument = click.argument("task", type=click.Path(path_type=Path))
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def json_option(help_text: str) -> Callable[[F], F]:
+    """--json FILE ('-' for standard output), as json_path."""
+    return click.option("--json", "json_path", type=click.Path(path_type=Path), help=help_text)
 
 
 def _progress(enabled: bool) -> Any:
@@ -177,12 +184,7 @@ def show(
 )
 @click.option("--qp-backend", help="proxsuite or a qpsolvers solver (overrides qp.backend)")
 @click.option("--out", "out_path", type=click.Path(path_type=Path), help="write the run (npz)")
-@click.option(
-    "--json",
-    "json_path",
-    type=click.Path(path_type=Path),
-    help="write the summary (JSON; - for stdout)",
-)
+@json_option("write the summary (JSON; - for stdout)")
 @click.option("--quiet", is_flag=True, help="no summary table")
 @click.option("--plots", "plots_dir", type=click.Path(path_type=Path), help="write PNG plots here")
 @viewer_options
@@ -223,12 +225,7 @@ def run_command(
 
 @app.command("compare")
 @task_argument
-@click.option(
-    "--json",
-    "json_path",
-    type=click.Path(path_type=Path),
-    help="write {solver: summary} (JSON; - for stdout)",
-)
+@json_option("write {solver: summary} (JSON; - for stdout)")
 @click.option(
     "--plots", "plots_dir", type=click.Path(path_type=Path), help="write PNG plots into this folder"
 )
@@ -260,12 +257,7 @@ def compare_command(
 @click.option("--cz", type=float, required=True, help="CoM height c_z [m]")
 @click.option("--beta", type=float, default=0.0, show_default=True, help="beta of (31)-(32)")
 @click.option("--gamma", type=float, default=0.0, show_default=True, help="gamma of (31)-(32)")
-@click.option(
-    "--json",
-    "json_path",
-    type=click.Path(path_type=Path),
-    help="write the verdicts (JSON; - for stdout)",
-)
+@json_option("write the verdicts (JSON; - for stdout)")
 @click.option(
     "--plot", "plot_path", type=click.Path(path_type=Path), help="draw the (k_p, k_c) plane (PNG)"
 )
@@ -333,12 +325,7 @@ def replay_command(run_file: Path, **view: Any) -> None:
 
 
 @app.command("bench")
-@click.option(
-    "--json",
-    "json_path",
-    type=click.Path(path_type=Path),
-    help="write the figures (JSON; - for stdout)",
-)
+@json_option("write the figures (JSON; - for stdout)")
 @click.option("--quick", is_flag=True, help="one repeat instead of three")
 def bench_command(json_path: Path | None, quick: bool) -> None:
     """Tick times of qp (each backend), fsem, placo and the kinematics floor, same stacks."""
