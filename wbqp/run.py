@@ -125,6 +125,7 @@ def run(
     )
     q = robot.q_nominal.copy()
     rec.q[0] = q
+    _warm_up(task, kin, scenario, solver, contacts)
     v_hold = np.zeros(model.nv)
     for k in range(T):
         start = time.perf_counter()
@@ -182,3 +183,16 @@ def run(
     if rec.aborted:
         rec.truncate(rec.ticks_done + 1)
     return rec
+
+
+def _warm_up(
+    task: TaskFile, kin: Kinematics, scenario: Scenario, solver: Solver, contacts: ContactKeeper
+) -> None:
+    """One untimed tick on the initial state, so compiling (or loading) the numba kernels
+    does not land in the first timed tick (about 0.2 s from the cache)."""
+    refs = scenario.at(0, kin)
+    u = PostureController(task.controller.kp, task.controller.kc, task.dt).command(
+        refs.com, refs.com_velocity, refs.zmp, kin.c, kin.c[:2], np.zeros(3), GRAVITY / kin.c[2]
+    )
+    solver.solve(kin, build_command(refs, kin, u), task.dt)
+    contacts.hold(kin.q, refs, kin)
