@@ -15,6 +15,8 @@ from numba import njit
 
 from wbqp.robot import FloatArray, Robot
 
+VELOCITY_MARGIN = 1e-5  # relative
+
 
 class JointLimits:
     def __init__(
@@ -27,7 +29,9 @@ class JointLimits:
         self.q_min = np.asarray(model.lowerPositionLimit[7:], dtype=float)
         self.q_max = np.asarray(model.upperPositionLimit[7:], dtype=float)
         v_max = np.asarray(model.velocityLimit[6:], dtype=float)
-        self.v_max = np.where(v_max > 0, v_max, np.inf)
+        # a relative margin leaves room for the contact correction after integration
+        # (wbqp.contacts, about 1e-7 rad a tick), so the realised rates stay under the limit
+        self.v_max = np.where(v_max > 0, v_max * (1.0 - VELOCITY_MARGIN), np.inf)
         self.names = tuple(model.names[j] for j in range(2, model.njoints))
 
     def bounds(self, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
