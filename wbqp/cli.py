@@ -120,6 +120,11 @@ def report_unmet(s: dict[str, Any]) -> None:
             f"[yellow]not met[/] ({s['solver']}): {name}, largest velocity residual "
             f"{info['max_residual']:.3g} (m/s or rad/s) over {info['ticks']} ticks"
         )
+    if s["failures"]:
+        out.print(
+            f"[red]{s['failures']} failed ticks[/] ({s['solver']}, held still), "
+            f"first at {s['first_failure']}"
+        )
     if s["active_limits"]:
         joints = ", ".join(f"{j} ({n} ticks)" for j, n in s["active_limits"].items())
         out.print(f"[yellow]limits reached[/] ({s['solver']}): {joints}")

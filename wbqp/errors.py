@@ -32,10 +32,6 @@ class RobotConfigError(InputError):
     """A robot config in robots/ that does not match its URDF."""
 
 
-class SolverError(WbqpError):
-    """A resolution that could not produce joint rates."""
-
-
 def field_path(loc: Sequence[int | str]) -> str:
     """`('phases', 1, 'targets', 0, 'limb')` -> `phases[1].targets[0].limb`."""
     out = ""

@@ -122,6 +122,7 @@ def summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
         "active_limits": dict(sorted(rec.active_limits.items())),
         **iss_summary(rec, m),
         "cascade_ticks": rec.cascade_ticks,
+        "first_failure": rec.failure,
     }
 
 

@@ -78,6 +78,7 @@ class RunRecord:
     unmet_ticks: dict[str, int] = field(default_factory=dict)  # task -> ticks it was not met
     active_limits: dict[str, int] = field(default_factory=dict)  # joint -> ticks on a limit
     cascade_ticks: int = 0  # ticks where the QP cascade ran
+    failure: str = ""  # what the solver said at the first failed tick
 
     def truncate(self, n: int) -> None:
         """Keep the first n samples of every per-tick array."""
@@ -163,6 +164,7 @@ def run(
         v = sol.v
         if not sol.ok or not np.all(np.isfinite(v)):
             rec.failures += 1
+            rec.failure = rec.failure or f"tick {k}: {sol.message or 'non-finite rates'}"
             v = v_hold  # the robot holds still for this tick: limits and contacts are kept
         for name, residual in sol.unmet.items():
             rec.unmet[name] = max(rec.unmet.get(name, 0.0), residual)
