@@ -66,8 +66,8 @@ def trace_inverse(L: np.ndarray) -> float:
     """trace((L L^T)^-1) = ||L^-1||_F^2."""
     n = L.shape[0]
     total = 0.0
-    for c in range(n):  # column c of L^-1 by forward substitution
-        y = np.zeros(n)
+    y = np.zeros(n)
+    for c in range(n):  # column c of L^-1 by forward substitution (entries c.. of y)
         for i in range(c, n):
             t = 1.0 if i == c else 0.0
             for j in range(c, i):
