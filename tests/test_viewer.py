@@ -4,6 +4,8 @@ not skip (.ci/run installs Debian's chromium)."""
 
 from __future__ import annotations
 
+import functools
+import os
 import shutil
 import subprocess
 import tempfile
@@ -45,8 +47,21 @@ phases:
 """
 
 
+@functools.cache
 def chromium() -> str:
+    """Debian's chromium; installed on the spot when missing and apt is ours (as root, as on
+    these machines and in CI), so the README's test command needs nothing else."""
     path = shutil.which("chromium") or shutil.which("chromium-browser")
+    if path is None and os.geteuid() == 0 and shutil.which("apt-get"):
+        env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+        subprocess.run(["apt-get", "update", "-qq"], env=env, capture_output=True, check=False)
+        subprocess.run(
+            ["apt-get", "install", "-y", "-qq", "chromium"],
+            env=env,
+            capture_output=True,
+            check=False,
+        )
+        path = shutil.which("chromium")
     assert path, "Debian's chromium is needed for the viewer tests (apt-get install chromium)"
     return path
 
