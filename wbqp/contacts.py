@@ -2,9 +2,9 @@
 
 Integrating q (+) v dt follows the contact constraints to first order only. After each
 step the free-flyer is moved so that the base limb's end frame is exactly on its reference
-placement (re-anchoring: joints unchanged), and each other support foot is brought back
-onto its placement by Newton steps on its own leg's joints (the correction is of the order
-of the integration error, 1e-6 rad; it is clipped to the joint limits).
+placement (re-anchoring: joints unchanged), and the other support foot is brought back
+onto its placement by one Newton step on its own leg's joints (the correction is of the
+order of the integration error, 1e-6 rad; it is clipped to the joint limits).
 """
 
 from __future__ import annotations
