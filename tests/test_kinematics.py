@@ -29,45 +29,39 @@ def test_skew_is_the_cross_product() -> None:
     )
 
 
-@pytest.mark.parametrize("limb", LIMBS)
-def test_limb_jacobian_J_i_matches_finite_differences(robot: Robot, limb: str) -> None:
-    rng = np.random.default_rng(1)
+def limb_motion(robot: Robot, limb: str, seed: int) -> tuple[Kinematics, np.ndarray, np.ndarray]:
+    """Kinematics at a random configuration, and a random rate qd of the limb's joints."""
+    rng = np.random.default_rng(seed)
     kin = Kinematics(robot)
-    q = random_configuration(robot, rng)
-    kin.update(q)
-    idx = robot.limbs[limb].idx_v
-    qd = rng.normal(size=len(idx))
+    kin.update(random_configuration(robot, rng))
+    return kin, kin.q, rng.normal(size=len(robot.limbs[limb].idx_v))
+
+
+def moved(robot: Robot, q: np.ndarray, limb: str, qd: np.ndarray) -> tuple[Kinematics, Kinematics]:
+    """Kinematics at q moved by +-EPS qd on the limb's joints."""
     v = np.zeros(robot.model.nv)
-    v[idx] = qd
+    v[robot.limbs[limb].idx_v] = qd
     plus, minus = Kinematics(robot), Kinematics(robot)
     plus.update(pin.integrate(robot.model, q, EPS * v))
     minus.update(pin.integrate(robot.model, q, -EPS * v))
+    return plus, minus
+
+
+@pytest.mark.parametrize("limb", LIMBS)
+def test_limb_jacobian_J_i_matches_finite_differences(robot: Robot, limb: str) -> None:
+    kin, q, qd = limb_motion(robot, limb, 1)
+    plus, minus = moved(robot, q, limb, qd)
     fd = pose_difference(plus.placement(limb), minus.placement(limb)) / (2 * EPS)
     assert np.allclose(kin.J(limb) @ qd, fd, atol=1e-7)
 
 
 @pytest.mark.parametrize("limb", LIMBS)
 def test_limb_com_jacobian_J_ci_matches_finite_differences(robot: Robot, limb: str) -> None:
-    rng = np.random.default_rng(2)
-    kin = Kinematics(robot)
-    q = random_configuration(robot, rng)
-    kin.update(q)
-    idx = robot.limbs[limb].idx_v
-    qd = rng.normal(size=len(idx))
-    v = np.zeros(robot.model.nv)
-    v[idx] = qd
-    c_plus = pin.centerOfMass(
-        robot.model, robot.model.createData(), pin.integrate(robot.model, q, EPS * v)
-    )
-    c_minus = pin.centerOfMass(
-        robot.model, robot.model.createData(), pin.integrate(robot.model, q, -EPS * v)
-    )
-    assert np.allclose(kin.Jc(limb) @ qd, (c_plus - c_minus) / (2 * EPS), atol=1e-8)
+    kin, q, qd = limb_motion(robot, limb, 2)
+    plus, minus = moved(robot, q, limb, qd)
+    assert np.allclose(kin.Jc(limb) @ qd, (plus.c - minus.c) / (2 * EPS), atol=1e-8)
     # Eq. (14): J_ci is the mass-weighted sum of the limb's link CoM Jacobians: FD of ^oc_i
-    o_plus, o_minus = Kinematics(robot), Kinematics(robot)
-    o_plus.update(pin.integrate(robot.model, q, EPS * v))
-    o_minus.update(pin.integrate(robot.model, q, -EPS * v))
-    d_oc = (o_plus.limb_com(limb) - o_minus.limb_com(limb)) / (2 * EPS)
+    d_oc = (plus.limb_com(limb) - minus.limb_com(limb)) / (2 * EPS)
     assert np.allclose(kin.Jc(limb) @ qd, kin.R_o @ d_oc, atol=1e-8)
 
 
