@@ -6,12 +6,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wbqp.fast import cholesky, cholesky_solve, log3, qp_equality_solution, trace_inverse
+from wbqp.fast import cholesky, cholesky_solve, log3, trace_inverse
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
 from wbqp.robot import Robot
 from wbqp.scenario import Scenario
-from wbqp.solvers.qp import lexicographic_lstsq
+from wbqp.solvers.qp import QpSolver, lexicographic_lstsq
 from wbqp.stack import StackBuilder
 from wbqp.taskfile import load_task
 from wbqp.tasks import build_command
@@ -59,24 +59,7 @@ def test_equality_solution_is_the_lexicographic_one(robot: Robot) -> None:
         cmd = build_command(refs, kin, rng.normal(0, 0.05, 3))
         x_post = rng.normal(0, 0.1, robot.model.nv - 6)
         inf = np.full(len(x_post), np.inf)
-        x, v, status = qp_equality_solution(
-            kin.Jf,
-            kin.Jcom,
-            kin.positions,
-            kin.r_o,
-            kin.R_o,
-            robot.limb_cols,
-            robot.limb_ncols,
-            cmd.base_index,
-            cmd.embedded_mask,
-            cmd.twists,
-            cmd.still_mask,
-            cmd.com_velocity,
-            cmd.body_angular_velocity,
-            x_post,
-            -inf,
-            inf,
-        )
+        x, v, status = QpSolver(robot).equality_solution(kin, cmd, x_post, -inf, inf)
         assert status == 2
         stack = StackBuilder(kin, 1.0)
         levels = stack.build(cmd)

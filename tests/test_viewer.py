@@ -47,6 +47,11 @@ phases:
 """
 
 
+def run_short(tmp_path: Path, *options: str) -> int:
+    """`wbqp run` of the SHORT task with FSEM and `options`, quietly; the exit code."""
+    return main(["run", str(write_task(tmp_path, SHORT)), "--solver", "fsem", *options, "--quiet"])
+
+
 @functools.cache
 def chromium() -> str:
     """Debian's chromium; installed on the spot when missing and apt is ours (as root, as on
@@ -84,20 +89,7 @@ def robot_pixels(png: Path) -> tuple[float, float]:
 
 def test_html_recording_shows_the_robot_in_headless_chromium(tmp_path: Path) -> None:
     html, png = tmp_path / "run.html", tmp_path / "run.png"
-    assert (
-        main(
-            [
-                "run",
-                str(write_task(tmp_path, SHORT)),
-                "--solver",
-                "fsem",
-                "--html",
-                str(html),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    assert run_short(tmp_path, "--html", str(html)) == 0
     text = html.read_text()
     assert len(text) > 1_000_000 and "<script" in text  # meshes embedded: plays offline
     args = [
@@ -176,20 +168,7 @@ def test_run_viz_prints_an_http_url_and_returns(tmp_path: Path) -> None:
 
 def test_replay_a_saved_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     npz, html = tmp_path / "run.npz", tmp_path / "replay.html"
-    assert (
-        main(
-            [
-                "run",
-                str(write_task(tmp_path, SHORT)),
-                "--solver",
-                "fsem",
-                "--out",
-                str(npz),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    assert run_short(tmp_path, "--out", str(npz)) == 0
     assert main(["replay", str(npz), "--html", str(html)]) == 0
     assert html.stat().st_size > 1_000_000
     assert main(["replay", str(tmp_path / "missing.npz"), "--html", str(html)]) == 2

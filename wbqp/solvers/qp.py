@@ -89,24 +89,7 @@ class QpSolver:
         lb, ub = self.limits.bounds(kin.q, dt)
         if self.unconstrained_first:  # every level met at once, inside the bounds: done
             x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
-            x_eq, v, status = qp_equality_solution(
-                kin.Jf,
-                kin.Jcom,
-                kin.positions,
-                kin.r_o,
-                kin.R_o,
-                self.cols,
-                self.ncols,
-                cmd.base_index,
-                cmd.embedded_mask,
-                cmd.twists,
-                cmd.still_mask,
-                cmd.com_velocity,
-                cmd.body_angular_velocity,
-                x_posture,
-                lb,
-                ub,
-            )
+            x_eq, v, status = self.equality_solution(kin, cmd, x_posture, lb, ub)
             if status == 2:
                 return Solution(v, active=self.limits.active(x_eq, lb, ub))
         if self._stack is None or self._stack.kin is not kin:
@@ -135,6 +118,29 @@ class QpSolver:
                     unmet[label] = norm
         return Solution(
             stack.velocity(x), unmet=unmet, active=self.limits.active(x, lb, ub), cascade=cascade
+        )
+
+    def equality_solution(
+        self, kin: Kinematics, cmd: Command, x_posture: FloatArray, lb: FloatArray, ub: FloatArray
+    ) -> tuple[FloatArray, FloatArray, int]:
+        """`wbqp.fast.qp_equality_solution` on this tick: joint rates, velocity, status."""
+        return qp_equality_solution(
+            kin.Jf,
+            kin.Jcom,
+            kin.positions,
+            kin.r_o,
+            kin.R_o,
+            self.cols,
+            self.ncols,
+            cmd.base_index,
+            cmd.embedded_mask,
+            cmd.twists,
+            cmd.still_mask,
+            cmd.com_velocity,
+            cmd.body_angular_velocity,
+            x_posture,
+            lb,
+            ub,
         )
 
     def _cascade(
