@@ -1,4 +1,4 @@
-"""Holding the contacts exactly after each integration step.
+"""Integrating one tick and holding the contacts exactly.
 
 Integrating q (+) v dt follows the contact constraints to first order only. After each
 step the free-flyer is moved so that the base limb's end frame is exactly on its reference
@@ -10,75 +10,98 @@ order of the integration error, 1e-6 rad; it is clipped to the joint limits).
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
+from numba import njit
 
-from wbqp.fast import reanchor
+from wbqp.fast import log3, lu_solve, mm, mv, quat_to_rotation, rotation_to_quat
 from wbqp.kinematics import Kinematics
 from wbqp.robot import LIMBS, FloatArray, Robot
 from wbqp.scenario import References
+from wbqp.tree import chain_placement, integrate
 
 
 class ContactKeeper:
     def __init__(self, robot: Robot) -> None:
-        self.model = robot.model
-        self.data = robot.model.createData()
-        self.limbs = robot.limbs
         self.q_min = robot.model.lowerPositionLimit
         self.q_max = robot.model.upperPositionLimit
-        self._frame_ids = [robot.limbs[limb].frame_id for limb in LIMBS]
-        self._oMf = [self.data.oMf[f] for f in self._frame_ids]
-        self._idx_q = [robot.limbs[limb].idx_q for limb in LIMBS]
-        eye, zero = np.eye(3), np.zeros(3)
-        self._none = (
-            eye,
-            zero,
-            eye,
-            zero,
-            np.eye(6),
-            np.zeros(0, dtype=np.intp),
-            self.q_min,
-            self.q_max,
-        )
+        self.cols, self.ncols = robot.limb_cols, robot.limb_ncols
 
-    def hold(self, q: FloatArray, refs: References, kin: Kinematics) -> FloatArray:
-        """q with the base limb re-anchored and the other support feet back in place.
+    def step(
+        self, q: FloatArray, v: FloatArray, dt: float, refs: References, kin: Kinematics
+    ) -> FloatArray:
+        """q (+) v dt with the base limb re-anchored and the other support foot back in place.
 
-        One forward kinematics serves both: re-anchoring moves the whole robot by one rigid
-        transform C, so the other foot then sits at C M. One Newton step on its leg, with the
-        leg's world-aligned Jacobian of this tick (`kin`, one step of 1e-3 rad away), brings
-        an integration error of 1e-6 m under 1e-10 m."""
-        pin.forwardKinematics(self.model, self.data, q)
-        base = LIMBS.index(refs.base_limb)
-        actual = self._placement(base)
+        Re-anchoring moves the whole robot by one rigid transform C, so the other foot then
+        sits at C M. One Newton step on its leg, with the leg's world-aligned Jacobian of this
+        tick (`kin`, one step of 1e-3 rad away), brings an integration error of 1e-6 m under
+        1e-10 m."""
         others = [LIMBS.index(f) for f in refs.support if f != refs.base_limb]
-        if not others:
-            return reanchor(
-                q,
-                actual.rotation,
-                actual.translation,
-                refs.ref_rot[base],
-                refs.ref_pos[base],
-                *self._none,
-            )
-        foot = others[0]
-        current = self._placement(foot)
-        return reanchor(
+        t = kin.tree
+        return advance(
+            t.joints,
+            t.axes,
+            t.placements,
+            t.frame_joints,
+            t.frame_placements,
             q,
-            actual.rotation,
-            actual.translation,
-            refs.ref_rot[base],
-            refs.ref_pos[base],
-            current.rotation,
-            current.translation,
-            refs.ref_rot[foot],
-            refs.ref_pos[foot],
-            kin.J(LIMBS[foot]),
-            self._idx_q[foot],
+            v,
+            dt,
+            LIMBS.index(refs.base_limb),
+            others[0] if others else -1,
+            refs.ref_rot,
+            refs.ref_pos,
+            kin.Jf,
+            self.cols,
+            self.ncols,
             self.q_min,
             self.q_max,
         )
 
-    def _placement(self, i: int) -> pin.SE3:
-        """Limb i's end frame after the forward kinematics (a reference into `data`)."""
-        pin.updateFramePlacement(self.model, self.data, self._frame_ids[i])
-        return self._oMf[i]
+
+@njit(cache=True)
+def advance(
+    joints: np.ndarray,
+    axes: np.ndarray,
+    placements: np.ndarray,
+    frame_joints: np.ndarray,
+    frame_placements: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    dt: float,
+    base: int,
+    foot: int,
+    ref_R: np.ndarray,
+    ref_p: np.ndarray,
+    Jf: np.ndarray,
+    cols: np.ndarray,
+    ncols: np.ndarray,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+) -> np.ndarray:
+    """`ContactKeeper.step`: limb frames `base` (re-anchored) and `foot` (-1: none, single
+    support) of wbqp.tree's frames; `Jf` this tick's frame Jacobians, `cols` the limbs'
+    velocity columns."""
+    out = integrate(joints, q, v, dt)
+    R, p = chain_placement(
+        joints, axes, placements, out, frame_joints[base], frame_placements[base]
+    )
+    R_C = mm(ref_R[base], R.T)  # C = M_ref M^-1
+    p_C = ref_p[base] - mv(R_C, p)
+    R_b = quat_to_rotation(out[3], out[4], out[5], out[6])
+    if foot >= 0:
+        R_f, p_f = chain_placement(
+            joints, axes, placements, out, frame_joints[foot], frame_placements[foot]
+        )
+        error = np.empty(6)
+        error[:3] = ref_p[foot] - (mv(R_C, p_f) + p_C)
+        error[3:] = log3(mm(ref_R[foot], mm(R_C, R_f.T)))
+        n = ncols[foot]
+        J = np.empty((6, n))
+        for k in range(n):
+            J[:, k] = Jf[foot, :, cols[foot, k]]
+        step = lu_solve(J, error)
+        for k in range(n):
+            i = cols[foot, k] + 1  # revolute joints: q index = v index + 1 (the quaternion)
+            out[i] = min(max(out[i] + step[k], q_min[i]), q_max[i])
+    out[:3] = mv(R_C, out[:3]) + p_C
+    out[3:7] = rotation_to_quat(mm(R_C, R_b))
+    return out

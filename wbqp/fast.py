@@ -97,8 +97,112 @@ def damping(G: np.ndarray) -> tuple[float, np.ndarray, bool]:
 @njit(cache=True)
 def damped_pinv(J: np.ndarray) -> np.ndarray:
     """J^T (J J^T + lambda^2 I)^-1 (module docstring), J of shape (m, n), m <= n."""
-    _, L, _ = damping(J @ J.T)
+    _, L, _ = damping(gram(J))
     return cholesky_solve(L, J.copy()).T.copy()
+
+
+@njit(cache=True)
+def pinv_apply(J: np.ndarray, L: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """J^T (L L^T)^-1 y: the damped pseudoinverse applied to y, L from `damping`."""
+    return mv(J.T, cholesky_solve(L, y.copy().reshape(-1, 1))[:, 0])
+
+
+@njit(cache=True)
+def transport(d: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """[[I, [d x]], [0, I]] J for J (6, k): twists moved by d [m] (X_i1 of Eq. 11)."""
+    out = J.copy()
+    for k in range(J.shape[1]):
+        out[0, k] += d[1] * J[5, k] - d[2] * J[4, k]
+        out[1, k] += d[2] * J[3, k] - d[0] * J[5, k]
+        out[2, k] += d[0] * J[4, k] - d[1] * J[3, k]
+    return out
+
+
+# Products written out: numba's `@` calls BLAS, whose overhead is several times the
+# arithmetic of the small products here; above SMALL multiply-adds BLAS is used.
+SMALL = 4096
+
+
+@njit(cache=True)
+def mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B."""
+    m, k = A.shape
+    n = B.shape[1]
+    if m * n * k > SMALL:
+        return np.ascontiguousarray(A) @ np.ascontiguousarray(B)
+    C = np.zeros((m, n))
+    for i in range(m):
+        for h in range(k):
+            a = A[i, h]
+            for j in range(n):
+                C[i, j] += a * B[h, j]
+    return C
+
+
+@njit(cache=True)
+def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A @ x."""
+    m, k = A.shape
+    y = np.zeros(m)
+    for i in range(m):
+        t = 0.0
+        for h in range(k):
+            t += A[i, h] * x[h]
+        y[i] = t
+    return y
+
+
+@njit(cache=True)
+def gram(J: np.ndarray) -> np.ndarray:
+    """J @ J.T."""
+    m, k = J.shape
+    if m * m * k > SMALL:
+        Jc = np.ascontiguousarray(J)
+        return Jc @ Jc.T
+    G = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            t = 0.0
+            for h in range(k):
+                t += J[i, h] * J[j, h]
+            G[i, j] = G[j, i] = t
+    return G
+
+
+@njit(cache=True)
+def columns(J: np.ndarray, cols: np.ndarray, n: int) -> np.ndarray:
+    """J[:, cols[:n]] (a copy)."""
+    out = np.empty((J.shape[0], n))
+    for k in range(n):
+        for i in range(J.shape[0]):
+            out[i, k] = J[i, cols[k]]
+    return out
+
+
+@njit(cache=True)
+def lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with A x = b for a small square A, by Gaussian elimination with partial pivoting."""
+    n = len(b)
+    M, x = A.copy(), b.copy()
+    for k in range(n):
+        pivot = k
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > abs(M[pivot, k]):
+                pivot = i
+        if pivot != k:
+            for j in range(n):
+                M[k, j], M[pivot, j] = M[pivot, j], M[k, j]
+            x[k], x[pivot] = x[pivot], x[k]
+        for i in range(k + 1, n):
+            f = M[i, k] / M[k, k]
+            for j in range(k, n):
+                M[i, j] -= f * M[k, j]
+            x[i] -= f * x[k]
+    for k in range(n - 1, -1, -1):
+        for j in range(k + 1, n):
+            x[k] -= M[k, j] * x[j]
+        x[k] /= M[k, k]
+    return x
 
 
 @njit(cache=True)
@@ -150,7 +254,7 @@ def feedback_twist(
     """ff + sat(gain [p_ref - p; log(R_ref R^T)]) [m/s, rad/s] (wbqp.tasks)."""
     out = ff.copy()
     out[:3] += saturate(gain * (p_ref - p), max_v)
-    out[3:] += saturate(gain * log3(R_ref @ R.T), max_w)
+    out[3:] += saturate(gain * log3(mm(R_ref, R.T)), max_w)
     return out
 
 
@@ -183,18 +287,18 @@ def command_twists(
                 max_v,
                 max_w,
             )
-    w_d = body_w + saturate(body_gain * log3(body_rot @ R_o.T), max_w)
+    w_d = body_w + saturate(body_gain * log3(mm(body_rot, R_o.T)), max_w)
     return twists, w_d
 
 
 @njit(cache=True)
 def base_map(J1: np.ndarray, r1: np.ndarray, r_o: np.ndarray, R_o: np.ndarray) -> np.ndarray:
     """Eq. (16) with x_1' = 0: v[:6] = B q_1' (wbqp.kinematics.base_limb_body_map)."""
-    X = -J1.copy()
-    X[:3] -= skew(r1 - r_o) @ J1[3:]
+    X = -J1
+    X[:3] -= mm(skew(r1 - r_o), J1[3:])
     B = np.empty_like(X)
-    B[:3] = R_o.T @ X[:3]
-    B[3:] = R_o.T @ X[3:]
+    B[:3] = mm(R_o.T, X[:3])
+    B[3:] = mm(R_o.T, X[3:])
     return B
 
 
@@ -222,41 +326,41 @@ def fsem_rates(
     nv = Jcom.shape[1]
     n1 = ncols[base]
     c1 = cols[base, :n1]
-    J1 = np.ascontiguousarray(Jf[base][:, c1])
-    J_fsem = -J1[:3] + skew(c - r[base]) @ J1[3:] + np.ascontiguousarray(Jcom[:, c1])
+    J1 = columns(Jf[base], c1, n1)
+    J_fsem = -J1[:3] + mm(skew(c - r[base]), J1[3:]) + columns(Jcom, c1, n1)
     c_fsem = u.copy()
     n_limbs = Jf.shape[0]
-    pinvs = np.zeros((n_limbs, cols.shape[1], 6))
-    Xs = np.zeros((n_limbs, 6, 6))
+    Js = np.zeros((n_limbs, 6, cols.shape[1]))  # J_i of the embedded limbs
+    Ls = np.zeros((n_limbs, 6, 6))  # Cholesky factors of J_i J_i^T (+ lambda^2 I)
     for i in range(n_limbs):
         if i == base or not embedded[i]:
             continue
-        ci = cols[i, : ncols[i]]
-        Ji = np.ascontiguousarray(Jf[i][:, ci])
-        Jp = damped_pinv(Ji)
-        X = np.eye(6)
-        X[:3, 3:] = skew(r[base] - r[i])
-        JcJp = np.ascontiguousarray(Jcom[:, ci]) @ Jp
-        J_fsem += JcJp @ (X @ J1)
-        c_fsem -= JcJp @ twists[i]
-        pinvs[i, : ncols[i]] = Jp
-        Xs[i] = X
+        ni = ncols[i]
+        Ji = columns(Jf[i], cols[i], ni)
+        L = damping(gram(Ji))[1]
+        # J_ci J_i^+ = J_ci J_i^T (J_i J_i^T)^-1 = ((J_i J_i^T)^-1 J_i J_ci^T)^T (3 x 6)
+        JcJp = cholesky_solve(L, mm(Ji, columns(Jcom, cols[i], ni).T)).T
+        J_fsem += mm(JcJp, transport(r[base] - r[i], J1))
+        c_fsem -= mv(JcJp, twists[i])
+        Js[i, :, :ni] = Ji
+        Ls[i] = L
     A = np.empty((6, n1))
     A[:3] = J_fsem
     A[3:] = -J1[3:]
     b = np.empty(6)
     b[:3] = c_fsem
     b[3:] = w_d
-    q1 = damped_pinv(A) @ b  # Eq. (22)
+    q1 = pinv_apply(A, damping(gram(A))[1], b)  # Eq. (22)
     v = np.zeros(nv)
     v[c1] = q1
-    J1q1 = J1 @ q1
+    J1q1 = mv(J1, q1).reshape(6, 1)
     for i in range(n_limbs):
         if i == base or not embedded[i]:
             continue
-        ci = cols[i, : ncols[i]]
-        v[ci] = pinvs[i, : ncols[i]] @ (twists[i] + Xs[i] @ J1q1)  # Eq. (24)
-    v[:6] = base_map(J1, r[base], r_o, R_o) @ q1  # Eq. (16)
+        ni = ncols[i]
+        x_i = twists[i] + transport(r[base] - r[i], J1q1)[:, 0]
+        v[cols[i, :ni]] = pinv_apply(Js[i, :, :ni], Ls[i], x_i)  # Eq. (24)
+    v[:6] = mv(base_map(J1, r[base], r_o, R_o), q1)  # Eq. (16)
     return v
 
 
@@ -265,7 +369,7 @@ def _reduce_into(A: np.ndarray, row: int, J: np.ndarray, B: np.ndarray, c1: np.n
     """A[row : row + m] = J E, the whole-body Jacobian J with the base eliminated (wbqp.stack)."""
     m = J.shape[0]
     A[row : row + m] = J[:, 6:]
-    JB = np.ascontiguousarray(J[:, :6]) @ B
+    JB = mm(J[:, :6], B)
     for k in range(len(c1)):
         A[row : row + m, c1[k] - 6] += JB[:, k]
 
@@ -302,7 +406,7 @@ def qp_equality_solution(
     n = nv - 6
     n1 = ncols[base]
     c1 = cols[base, :n1]
-    J1 = np.ascontiguousarray(Jf[base][:, c1])
+    J1 = columns(Jf[base], c1, n1)
     B = base_map(J1, r[base], r_o, R_o)
     rows = 6  # CoM and body orientation
     for i in range(Jf.shape[0]):
@@ -332,14 +436,14 @@ def qp_equality_solution(
             for k in range(ncols[i]):
                 A[row, cols[i, k] - 6] = 1.0
                 row += 1
-    L, ok = cholesky(A @ A.T)
+    L, ok = cholesky(gram(A))
     if not ok or 1.0 / trace_inverse(L) < SIGMA2:
         return np.zeros(n), np.zeros(nv), 0
     residual = np.empty((rows, 1))
-    residual[:, 0] = b - A @ x_posture
-    x = x_posture + np.ascontiguousarray(A.T) @ cholesky_solve(L, residual)[:, 0]
+    residual[:, 0] = b - mv(A, x_posture)
+    x = x_posture + mv(A.T, cholesky_solve(L, residual)[:, 0])
     v = np.empty(nv)
-    v[:6] = B @ x[c1 - 6]
+    v[:6] = mv(B, x[c1 - 6])
     v[6:] = x
     inside = np.all(x >= lb) and np.all(x <= ub)
     return x, v, 2 if inside else 1
@@ -383,40 +487,3 @@ def rotation_to_quat(R: np.ndarray) -> np.ndarray:
             [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
         )
     return q if q[3] >= 0.0 else -q
-
-
-@njit(cache=True)
-def reanchor(
-    q: np.ndarray,
-    base_R: np.ndarray,
-    base_p: np.ndarray,
-    base_ref_R: np.ndarray,
-    base_ref_p: np.ndarray,
-    foot_R: np.ndarray,
-    foot_p: np.ndarray,
-    foot_ref_R: np.ndarray,
-    foot_ref_p: np.ndarray,
-    J_foot: np.ndarray,
-    foot_idx: np.ndarray,
-    q_min: np.ndarray,
-    q_max: np.ndarray,
-) -> np.ndarray:
-    """wbqp.contacts.ContactKeeper.hold after its forward kinematics: the free-flyer moved by
-    C = M_ref M^-1 of the base limb, and one Newton step of the other support foot's leg
-    (foot_idx empty: single support)."""
-    out = q.copy()
-    R_C = base_ref_R @ base_R.T
-    p_C = base_ref_p - R_C @ base_p
-    R_b = quat_to_rotation(q[3], q[4], q[5], q[6])
-    out[:3] = R_C @ q[:3] + p_C
-    out[3:7] = rotation_to_quat(R_C @ R_b)
-    if len(foot_idx) > 0:
-        R = R_C @ foot_R
-        error = np.empty(6)
-        error[:3] = foot_ref_p - (R_C @ foot_p + p_C)
-        error[3:] = log3(foot_ref_R @ R.T)
-        step = np.linalg.solve(J_foot, error)
-        for k in range(len(foot_idx)):
-            i = foot_idx[k]
-            out[i] = min(max(out[i] + step[k], q_min[i]), q_max[i])
-    return out

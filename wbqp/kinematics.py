@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from wbqp.robot import FloatArray, Limb, LimbName, Robot
+from wbqp.robot import LIMBS, FloatArray, Limb, LimbName, Robot
+from wbqp.tree import Tree, tree_kinematics
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -42,55 +43,50 @@ def motion_transform(r: FloatArray) -> FloatArray:
 
 
 class Kinematics:
-    """Everything the resolutions need about configuration `q`, computed once per tick."""
+    """Everything the resolutions need about configuration `q`, computed once per tick by
+    one compiled call (`wbqp.tree.tree_kinematics`, checked against pinocchio)."""
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot
         self.model = robot.model
-        self.data = robot.model.createData()
         self.limbs: dict[LimbName, Limb] = robot.limbs
         self.q: FloatArray = robot.q_nominal.copy()
-        self._frames = [limb.frame_id for limb in self.limbs.values()]
-        self._index = {name: i for i, name in enumerate(self.limbs)}
-        self.Jf = np.zeros((len(self._frames), 6, self.model.nv))  # frame Jacobians, LIMBS order
-        self.positions = np.zeros((len(self._frames), 3))  # end-frame positions, LIMBS order
-        self.rotations = np.zeros((len(self._frames), 3, 3))  # end-frame orientations
-        # pinocchio hands out references into `data`: held once, read after every update
-        self._oMf = [self.data.oMf[frame] for frame in self._frames]
-        self._oMb = self.data.oMi[1]
+        self._index = {name: i for i, name in enumerate(LIMBS)}
+        self.tree = Tree.of(self.model, [self.limbs[name].frame_id for name in LIMBS])
+        nj, nf, nv = self.model.njoints, len(self.limbs), self.model.nv
+        self.oR = np.zeros((nj, 3, 3))  # joint frames in the world
+        self.op = np.zeros((nj, 3))
+        self.oa = np.zeros((nj, 3))  # revolute axes in the world
+        self.Jf = np.zeros((nf, 6, nv))  # frame Jacobians, LIMBS order
+        self.positions = np.zeros((nf, 3))  # end-frame positions, LIMBS order
+        self.rotations = np.zeros((nf, 3, 3))  # end-frame orientations
+        self.c = np.zeros(3)  # CoM [m], Eq. (12)
+        self.Jcom = np.zeros((3, nv))  # whole-body CoM Jacobian, c' = Jcom v
+        self.R_o = self.oR[1]  # body orientation and position (views)
+        self.r_o = self.op[1]
         self.update(self.q)
 
     def update(self, q: FloatArray) -> None:
-        """Forward kinematics, joint and frame Jacobians and the CoM Jacobian at `q`."""
-        model, data = self.model, self.data
+        """Forward kinematics, frame Jacobians, CoM and CoM Jacobian at `q`."""
         self.q = q
-        pin.computeJointJacobians(model, data, q)  # runs forwardKinematics first
-        pin.updateFramePlacements(model, data)
-        pin.jacobianCenterOfMass(model, data, False)
-        for i, frame in enumerate(self._frames):
-            self.Jf[i] = pin.getFrameJacobian(model, data, frame, LWA)
-            placement = self._oMf[i]
-            self.positions[i] = placement.translation
-            self.rotations[i] = placement.rotation
-
-    # ---------------------------------------------------------------- body, CoM
-    @property
-    def R_o(self) -> FloatArray:
-        return np.asarray(self._oMb.rotation)
-
-    @property
-    def r_o(self) -> FloatArray:
-        return np.asarray(self._oMb.translation)
-
-    @property
-    def c(self) -> FloatArray:
-        """CoM [m], Eq. (12)."""
-        return np.asarray(self.data.com[0])
-
-    @property
-    def Jcom(self) -> FloatArray:
-        """Whole-body CoM Jacobian (3 x nv), c' = Jcom v."""
-        return np.asarray(self.data.Jcom)
+        t = self.tree
+        tree_kinematics(
+            t.joints,
+            t.axes,
+            t.placements,
+            t.inertias,
+            t.frame_joints,
+            t.frame_placements,
+            q,
+            self.oR,
+            self.op,
+            self.oa,
+            self.positions,
+            self.rotations,
+            self.Jf,
+            self.c,
+            self.Jcom,
+        )
 
     def base_limb_body_map(self, base: LimbName) -> FloatArray:
         """Eq. (16) with x_1' = 0 as a matrix (6 x n_1): v[:6] = B q_1', the free-flyer
@@ -107,12 +103,13 @@ class Kinematics:
 
     # ---------------------------------------------------------------- limbs
     def placement(self, limb: LimbName) -> pin.SE3:
-        """World placement of the limb's end frame."""
-        return self.data.oMf[self.limbs[limb].frame_id]
+        """World placement of the limb's end frame (a copy)."""
+        i = self._index[limb]
+        return pin.SE3(self.rotations[i], self.positions[i])
 
     def r(self, limb: LimbName) -> FloatArray:
         """World position of the limb's end point, r_o + R_o ^or_i."""
-        return np.asarray(self.data.oMf[self.limbs[limb].frame_id].translation)
+        return np.asarray(self.positions[self._index[limb]])
 
     def frame_jacobian(self, limb: LimbName) -> FloatArray:
         """Whole-body Jacobian (6 x nv) of the end frame's world twist, x_i' = J v (Eq. 6)."""
@@ -153,11 +150,10 @@ class Kinematics:
     def limb_com(self, limb: LimbName) -> FloatArray:
         """^oc_i = sum_k mu_ik ^oc_ik: the limb's mass-weighted CoM in the body frame (Eq. 12)."""
         mu = self.mass_influence()
-        oMb = self.data.oMi[1]
         total = np.zeros(3)
         for k in self._bodies(self.limbs[limb]):
-            c_k = self.data.oMi[k].act(self.model.inertias[k].lever)
-            total += mu[k] * oMb.actInv(c_k)
+            c_k = self.op[k] + self.oR[k] @ self.model.inertias[k].lever
+            total += mu[k] * self.R_o.T @ (c_k - self.r_o)
         return total
 
     def body_com(self) -> FloatArray:

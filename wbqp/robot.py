@@ -33,6 +33,13 @@ HANDS: tuple[LimbName, ...] = ("left_hand", "right_hand")
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+# the joints wbqp's compiled kinematics handle (wbqp.tree), with their axis where it is fixed
+REVOLUTE_JOINTS = {
+    "JointModelRX": (1.0, 0.0, 0.0),
+    "JointModelRY": (0.0, 1.0, 0.0),
+    "JointModelRZ": (0.0, 0.0, 1.0),
+    "JointModelRevoluteUnaligned": None,
+}
 
 
 class LimbConfig(StrictModel):
@@ -324,6 +331,14 @@ class Robot:
             self._check_joint(file, f"body_joints[{i}]", name)
         for j in range(2, self.model.njoints):
             name = self.model.names[j]
+            kind = self.model.joints[j].shortname()
+            if kind not in REVOLUTE_JOINTS:
+                raise RobotConfigError(
+                    file,
+                    "locked_joints",
+                    f"joint {name!r}, a {kind}",
+                    "revolute joints only after the free-flyer (wbqp.tree): lock it",
+                )
             if name not in assigned:
                 raise RobotConfigError(
                     file,

@@ -19,7 +19,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
 import numpy as np
-import pinocchio as pin
 
 from wbqp.contacts import ContactKeeper
 from wbqp.control.disturbance import Disturbance
@@ -172,7 +171,7 @@ def run(
         rec.cascade_ticks += sol.cascade
         for joint in sol.active:
             rec.active_limits[joint] = rec.active_limits.get(joint, 0) + 1
-        q_next = contacts.hold(pin.integrate(model, q, v * dt), refs, kin)
+        q_next = contacts.step(q, v, dt, refs, kin)
         rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
         if not np.all(np.isfinite(q_next)):
             rec.aborted = True
@@ -197,4 +196,4 @@ def _warm_up(
         refs.com, refs.com_velocity, refs.zmp, kin.c, kin.c[:2], np.zeros(3), GRAVITY / kin.c[2]
     )
     solver.solve(kin, build_command(refs, kin, u), task.dt)
-    contacts.hold(kin.q, refs, kin)
+    contacts.step(kin.q, np.zeros(kin.model.nv), task.dt, refs, kin)

@@ -1,0 +1,299 @@
+"""The reduced model's kinematic tree as arrays, and its compiled kinematics.
+
+pinocchio builds the model and stays the reference (tests/test_tree.py checks every output
+against it to 1e-12); the tick computes with these kernels, which fill preallocated arrays
+in one call instead of a dozen pinocchio calls and copies.
+
+Joints are in pinocchio's order (a parent before its children): 0 the universe, 1 the
+free-flyer, then revolute joints (about a unit axis of their frame). Per joint j:
+
+    oM_j = oM_parent(j) * M_j * exp(q_j)      (M_j: placement in the parent joint's frame)
+
+with exp(q_j) the rotation by q_j about the axis, and for the free-flyer the pose
+(x, y, z, qx, qy, qz, qw) itself. Frame Jacobians are LOCAL_WORLD_ALIGNED: the rows are the
+world-frame linear velocity of the frame origin and the angular velocity, and the
+free-flyer's columns take pinocchio's body-frame velocity v[:6] = [R^T r'; R^T w].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numba import njit
+
+from wbqp.fast import mm, mv, quat_to_rotation, rotation_to_quat, skew
+from wbqp.robot import REVOLUTE_JOINTS, FloatArray, IntArray
+
+
+@dataclass(frozen=True)
+class Tree:
+    """Joint and frame data of a pinocchio model whose joint 1 is a free-flyer and whose
+    other joints are revolute (`wbqp.robot.REVOLUTE_JOINTS`)."""
+
+    joints: IntArray  # (nj, 3): parent joint, first index in q, first index in v
+    axes: FloatArray  # (nj, 3): revolute axis in the joint frame (unit)
+    placements: FloatArray  # (nj, 3, 4): [R | p] of M_j
+    inertias: FloatArray  # (nj, 4): body mass [kg], its CoM in the joint frame [m]
+    frame_joints: IntArray  # (nf,): parent joint of each frame
+    frame_placements: FloatArray  # (nf, 3, 4): frame placement in its parent joint's frame
+
+    @classmethod
+    def of(cls, model: pin.Model, frames: list[int]) -> Tree:
+        """The tree of `model`, with the frames `frames` (pinocchio frame ids)."""
+        nj = model.njoints
+        joints = np.zeros((nj, 3), dtype=np.int64)
+        axes = np.zeros((nj, 3))
+        for j in range(1, nj):
+            joint = model.joints[j]
+            joints[j] = model.parents[j], joint.idx_q, joint.idx_v
+            if j > 1:  # Robot has checked the kinds (REVOLUTE_JOINTS)
+                axis = REVOLUTE_JOINTS[joint.shortname()]
+                axes[j] = joint.extract().axis if axis is None else axis
+        return cls(
+            joints=joints,
+            axes=axes,
+            placements=np.array([_rt(M) for M in model.jointPlacements]),
+            inertias=np.array([[body.mass, *body.lever] for body in model.inertias]),
+            frame_joints=np.array([model.frames[f].parentJoint for f in frames], dtype=np.int64),
+            frame_placements=np.array([_rt(model.frames[f].placement) for f in frames]),
+        )
+
+
+def _rt(M: pin.SE3) -> FloatArray:
+    return np.hstack([M.rotation, M.translation[:, None]])
+
+
+# The kernels index whole arrays instead of slicing them: a slice is a new array object in
+# numba, and at a few nanoseconds of reference counting each they cost more than the maths.
+
+
+@njit(cache=True)
+def forward_kinematics(
+    joints: np.ndarray,
+    axes: np.ndarray,
+    placements: np.ndarray,
+    q: np.ndarray,
+    oR: np.ndarray,
+    op: np.ndarray,
+    oa: np.ndarray,
+) -> None:
+    """(oR[j], op[j]): every joint frame's world pose, and oa[j] its revolute axis in the
+    world (module docstring)."""
+    iq = joints[1, 1]
+    oR[1] = quat_to_rotation(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6])
+    for i in range(3):
+        op[1, i] = q[iq + i]
+    A = np.empty((3, 3))
+    for j in range(2, len(joints)):
+        parent = joints[j, 0]
+        _joint_rotation(axes, placements, j, q[joints[j, 1]], A)
+        for r in range(3):
+            for k in range(3):
+                oR[j, r, k] = (
+                    oR[parent, r, 0] * A[0, k]
+                    + oR[parent, r, 1] * A[1, k]
+                    + oR[parent, r, 2] * A[2, k]
+                )
+            op[j, r] = (
+                op[parent, r]
+                + oR[parent, r, 0] * placements[j, 0, 3]
+                + oR[parent, r, 1] * placements[j, 1, 3]
+                + oR[parent, r, 2] * placements[j, 2, 3]
+            )
+        for r in range(3):
+            oa[j, r] = (
+                oR[j, r, 0] * axes[j, 0] + oR[j, r, 1] * axes[j, 1] + oR[j, r, 2] * axes[j, 2]
+            )
+
+
+@njit(cache=True)
+def _joint_rotation(
+    axes: np.ndarray, placements: np.ndarray, j: int, angle: float, A: np.ndarray
+) -> None:
+    """A = R_M Rot(axis, angle): revolute joint j's rotation in its parent's frame, by
+    Rodrigues' formula (angle [rad])."""
+    x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
+    c, s = np.cos(angle), np.sin(angle)
+    t = 1.0 - c
+    r00, r01, r02 = c + t * x * x, t * x * y - s * z, t * x * z + s * y
+    r10, r11, r12 = t * x * y + s * z, c + t * y * y, t * y * z - s * x
+    r20, r21, r22 = t * x * z - s * y, t * y * z + s * x, c + t * z * z
+    for i in range(3):
+        a, b, d = placements[j, i, 0], placements[j, i, 1], placements[j, i, 2]
+        A[i, 0] = a * r00 + b * r10 + d * r20
+        A[i, 1] = a * r01 + b * r11 + d * r21
+        A[i, 2] = a * r02 + b * r12 + d * r22
+
+
+@njit(cache=True)
+def chain_placement(
+    joints: np.ndarray,
+    axes: np.ndarray,
+    placements: np.ndarray,
+    q: np.ndarray,
+    joint: int,
+    M: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """World (R, p) of the frame placed at M (3, 4) on `joint`, from its chain alone:
+    oM_1 M_2(q_2) ... M_j(q_j) M, composed from the frame up to the free-flyer."""
+    R, p = M[:, :3].copy(), M[:, 3].copy()
+    A = np.empty((3, 3))
+    j = joint
+    while j > 1:
+        _joint_rotation(axes, placements, j, q[joints[j, 1]], A)
+        _premultiply(A, R, p)
+        for i in range(3):
+            p[i] += placements[j, i, 3]
+        j = joints[j, 0]
+    iq = joints[1, 1]
+    _premultiply(quat_to_rotation(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]), R, p)
+    for i in range(3):
+        p[i] += q[iq + i]
+    return R, p
+
+
+@njit(cache=True)
+def _premultiply(A: np.ndarray, R: np.ndarray, p: np.ndarray) -> None:
+    """(R, p) <- (A R, A p) in place, 3 x 3."""
+    for k in range(3):
+        r0, r1, r2 = R[0, k], R[1, k], R[2, k]
+        for i in range(3):
+            R[i, k] = A[i, 0] * r0 + A[i, 1] * r1 + A[i, 2] * r2
+    p0, p1, p2 = p[0], p[1], p[2]
+    for i in range(3):
+        p[i] = A[i, 0] * p0 + A[i, 1] * p1 + A[i, 2] * p2
+
+
+@njit(cache=True)
+def integrate(joints: np.ndarray, q: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+    """q (+) v dt: the free-flyer moved by exp6 of its body twist v[:6] dt, revolute joints
+    by v dt (pinocchio's integrate)."""
+    out = q.copy()
+    iq, iv = joints[1, 1], joints[1, 2]
+    w, u = v[iv + 3 : iv + 6] * dt, v[iv : iv + 3] * dt  # body-frame rotation, translation
+    theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    if theta2 < 1e-8:  # series of sin(t)/t, (1 - cos t)/t^2, (t - sin t)/t^3
+        a, b, c = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0
+    else:
+        theta = np.sqrt(theta2)
+        a = np.sin(theta) / theta
+        b = (1.0 - np.cos(theta)) / theta2
+        c = (theta - np.sin(theta)) / (theta2 * theta)
+    W = skew(w)
+    W2 = mm(W, W)
+    R_d = a * W + b * W2
+    p_d = u + b * mv(W, u) + c * mv(W2, u)
+    for i in range(3):
+        R_d[i, i] += 1.0
+    R_b = quat_to_rotation(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6])
+    out[iq : iq + 3] = q[iq : iq + 3] + mv(R_b, p_d)
+    out[iq + 3 : iq + 7] = rotation_to_quat(mm(R_b, R_d))
+    for j in range(2, len(joints)):
+        out[joints[j, 1]] += v[joints[j, 2]] * dt
+    return out
+
+
+@njit(cache=True)
+def _cross_column(
+    J: np.ndarray, col: int, a: np.ndarray, j: int, d0: float, d1: float, d2: float, scale: float
+) -> None:
+    """J[:3, col] = scale (a[j] x d)."""
+    J[0, col] = scale * (a[j, 1] * d2 - a[j, 2] * d1)
+    J[1, col] = scale * (a[j, 2] * d0 - a[j, 0] * d2)
+    J[2, col] = scale * (a[j, 0] * d1 - a[j, 1] * d0)
+
+
+@njit(cache=True)
+def _free_flyer_columns(
+    J: np.ndarray, col: int, oR: np.ndarray, d0: float, d1: float, d2: float
+) -> None:
+    """Linear rows of the free-flyer's six columns, for a point at d [m] from its origin:
+    R v_b + (R w_b) x d, R = oR[1] taken column by column."""
+    for k in range(3):
+        for i in range(3):
+            J[i, col + k] = oR[1, i, k]
+        J[0, col + 3 + k] = oR[1, 1, k] * d2 - oR[1, 2, k] * d1
+        J[1, col + 3 + k] = oR[1, 2, k] * d0 - oR[1, 0, k] * d2
+        J[2, col + 3 + k] = oR[1, 0, k] * d1 - oR[1, 1, k] * d0
+
+
+@njit(cache=True)
+def tree_kinematics(
+    joints: np.ndarray,
+    axes: np.ndarray,
+    placements: np.ndarray,
+    inertias: np.ndarray,
+    frame_joints: np.ndarray,
+    frame_placements: np.ndarray,
+    q: np.ndarray,
+    oR: np.ndarray,
+    op: np.ndarray,
+    oa: np.ndarray,
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    Jf: np.ndarray,
+    com: np.ndarray,
+    Jcom: np.ndarray,
+) -> None:
+    """Everything `wbqp.kinematics.Kinematics.update` gives at q: the joint poses, the
+    frames' positions, rotations and LOCAL_WORLD_ALIGNED Jacobians Jf (nf, 6, nv), the CoM
+    and its Jacobian Jcom (3, nv) = sum_k m_k J_k(c_k) / m over the bodies k."""
+    forward_kinematics(joints, axes, placements, q, oR, op, oa)
+    Jf[:] = 0.0
+    for f in range(len(frame_joints)):
+        joint, M = frame_joints[f], frame_placements
+        for r in range(3):
+            for k in range(3):
+                rotations[f, r, k] = (
+                    oR[joint, r, 0] * M[f, 0, k]
+                    + oR[joint, r, 1] * M[f, 1, k]
+                    + oR[joint, r, 2] * M[f, 2, k]
+                )
+            positions[f, r] = (
+                op[joint, r]
+                + oR[joint, r, 0] * M[f, 0, 3]
+                + oR[joint, r, 1] * M[f, 1, 3]
+                + oR[joint, r, 2] * M[f, 2, 3]
+            )
+        x, y, z = positions[f, 0], positions[f, 1], positions[f, 2]
+        j = joint
+        while j > 1:  # revolute joints up the chain: [a x (r - p_j); a]
+            col = joints[j, 2]
+            _cross_column(Jf[f], col, oa, j, x - op[j, 0], y - op[j, 1], z - op[j, 2], 1.0)
+            for i in range(3):
+                Jf[f, 3 + i, col] = oa[j, i]
+            j = joints[j, 0]
+        col = joints[1, 2]
+        _free_flyer_columns(Jf[f], col, oR, x - op[1, 0], y - op[1, 1], z - op[1, 2])
+        for i in range(3):
+            for k in range(3):
+                Jf[f, 3 + i, col + 3 + k] = oR[1, i, k]
+    nj = len(joints)
+    mass = np.zeros(nj)  # subtree masses [kg] and first moments sum m_k c_k [kg m]
+    moment = np.zeros((nj, 3))
+    for j in range(nj - 1, 0, -1):
+        m = inertias[j, 0]
+        mass[j] += m
+        parent = joints[j, 0]
+        mass[parent] += mass[j]
+        for i in range(3):
+            moment[j, i] += m * (
+                op[j, i]
+                + oR[j, i, 0] * inertias[j, 1]
+                + oR[j, i, 1] * inertias[j, 2]
+                + oR[j, i, 2] * inertias[j, 3]
+            )
+            moment[parent, i] += moment[j, i]
+    total = mass[1]
+    for i in range(3):
+        com[i] = moment[1, i] / total
+    for j in range(2, nj):  # a x (sum_k m_k (c_k - p_j)) / m over the subtree of j
+        d0 = moment[j, 0] - mass[j] * op[j, 0]
+        d1 = moment[j, 1] - mass[j] * op[j, 1]
+        d2 = moment[j, 2] - mass[j] * op[j, 2]
+        _cross_column(Jcom, joints[j, 2], oa, j, d0, d1, d2, 1.0 / total)
+    _free_flyer_columns(
+        Jcom, joints[1, 2], oR, com[0] - op[1, 0], com[1] - op[1, 1], com[2] - op[1, 2]
+    )
