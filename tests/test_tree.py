@@ -88,7 +88,7 @@ def test_chain_placement_equals_the_tree(any_robot: Robot) -> None:
 
 def test_advance_puts_both_feet_back(robot: Robot) -> None:
     """Rates that keep both feet still to first order (the solvers' kind), over a tick: the
-    base foot lands exactly on its reference, the other one within 1e-9 m after one Newton
+    base foot lands exactly on its reference, the other one within 1e-10 m after one Newton
     step (from the integration's second-order error, 1e-5 m), and the hands move as integrated."""
     rng = np.random.default_rng(7)
     kin = Kinematics(robot)
@@ -122,8 +122,8 @@ def test_advance_puts_both_feet_back(robot: Robot) -> None:
     after.update(q_next)
     assert np.allclose(after.positions[0], ref_p[0], atol=1e-14)
     assert np.allclose(after.rotations[0], ref_R[0], atol=1e-14)
-    assert np.linalg.norm(after.positions[1] - ref_p[1]) < 1e-9
-    assert np.linalg.norm(pin.log3(after.rotations[1] @ ref_R[1].T)) < 1e-9
+    assert np.linalg.norm(after.positions[1] - ref_p[1]) < 1e-10
+    assert np.linalg.norm(pin.log3(after.rotations[1] @ ref_R[1].T)) < 1e-10
     hands = np.concatenate([robot.limbs[h].idx_q for h in ("left_hand", "right_hand")])
     integrated = pin.integrate(robot.model, q, 0.005 * v)
     assert np.allclose(q_next[hands], integrated[hands], atol=1e-15)

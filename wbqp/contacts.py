@@ -93,7 +93,7 @@ def advance(
         )
         error = np.empty(6)
         error[:3] = ref_p[foot] - (mv(R_C, p_f) + p_C)
-        error[3:] = log3(mm(ref_R[foot], mm(R_C, R_f.T)))
+        error[3:] = log3(mm(ref_R[foot], mm(R_C, R_f).T))
         n = ncols[foot]
         J = np.empty((6, n))
         for k in range(n):
