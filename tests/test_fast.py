@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-import pytest
 
-from wbqp.fast import cholesky, cholesky_solve, log3, trace_inverse
+from wbqp.fast import cholesky, cholesky_solve, log3, well_conditioned
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
+from wbqp.linalg import SIGMA_SAFE
 from wbqp.robot import Robot
 from wbqp.scenario import Scenario
 from wbqp.solvers.qp import QpSolver, lexicographic_lstsq
@@ -19,7 +19,7 @@ from wbqp.tasks import build_command
 from .conftest import TASKS, random_configuration
 
 
-def test_cholesky_solve_and_trace_inverse() -> None:
+def test_cholesky_solve_and_the_conditioning_test() -> None:
     rng = np.random.default_rng(0)
     for n in (3, 6, 26):
         A = rng.normal(size=(n, n + 2))
@@ -28,8 +28,12 @@ def test_cholesky_solve_and_trace_inverse() -> None:
         assert ok and np.allclose(L @ L.T, G)
         B = rng.normal(size=(n, 3))
         assert np.allclose(cholesky_solve(L, B), np.linalg.solve(G, B))
-        assert trace_inverse(L) == pytest.approx(np.trace(np.linalg.inv(G)))
-        assert 1.0 / trace_inverse(L) <= np.linalg.eigvalsh(G)[0] + 1e-12  # the lower bound
+        for s_min in (0.5 * SIGMA_SAFE, 0.99 * SIGMA_SAFE, 1.01 * SIGMA_SAFE, 2 * SIGMA_SAFE):
+            U, _, Vt = np.linalg.svd(A, full_matrices=False)
+            s = np.linspace(s_min, 1.0, n)
+            J = U @ np.diag(s) @ Vt
+            _, safe = well_conditioned(J @ J.T)
+            assert safe == (s_min >= SIGMA_SAFE)
     _, ok = cholesky(np.diag([1.0, -1.0]))
     assert not ok
 

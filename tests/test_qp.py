@@ -109,9 +109,11 @@ def far_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, object]
     task, robot = load_task(path)
     solutions: list[Solution] = []
 
-    class Spy(QpSolver):
-        def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
-            sol = super().solve(kin, cmd, dt)
+    class Spy(QpSolver):  # the ticks where the shortcut did not apply (none other is unmet)
+        def resolve(
+            self, kin: Kinematics, cmd: Command, lb: np.ndarray, ub: np.ndarray
+        ) -> Solution:
+            sol = super().resolve(kin, cmd, lb, ub)
             solutions.append(sol)
             return sol
 

@@ -6,9 +6,8 @@ Everything here is checked against numpy in tests/test_fast.py.
 
 Pseudoinverse of a full-row-rank J (m x n, m <= n): J^+ = J^T (J J^T)^-1, exact. Damping
 follows `wbqp.linalg.singular_damping` of the smallest singular value s_min; to avoid an
-eigen-decomposition every tick, s_min^2 is first bounded from below by
-1 / trace((J J^T)^-1) (>= lambda_min / m); only when that bound is under SIGMA_SAFE^2 is
-lambda_min computed.
+eigen-decomposition every tick, s_min >= SIGMA_SAFE is first tested exactly by a Cholesky
+factorisation of J J^T - SIGMA_SAFE^2 I; only when that fails is s_min computed.
 """
 
 from __future__ import annotations
@@ -19,9 +18,10 @@ from numba import njit
 from wbqp.linalg import SIGMA_SAFE, singular_damping
 
 SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
+FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/inf assumptions)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def cholesky(G: np.ndarray) -> tuple[np.ndarray, bool]:
     """Lower-triangular L with L L^T = G, and whether G was positive definite."""
     n = G.shape[0]
@@ -42,7 +42,7 @@ def cholesky(G: np.ndarray) -> tuple[np.ndarray, bool]:
     return L, True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
     """X with (L L^T) X = B, B of shape (n, k)."""
     n, k = B.shape
@@ -62,27 +62,23 @@ def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def trace_inverse(L: np.ndarray) -> float:
-    """trace((L L^T)^-1) = ||L^-1||_F^2."""
-    n = L.shape[0]
-    total = 0.0
-    y = np.zeros(n)
-    for c in range(n):  # column c of L^-1 by forward substitution (entries c.. of y)
-        for i in range(c, n):
-            t = 1.0 if i == c else 0.0
-            for j in range(c, i):
-                t -= L[i, j] * y[j]
-            y[i] = t / L[i, i]
-            total += y[i] * y[i]
-    return total
+def well_conditioned(G: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The Cholesky factor of the Gram matrix G = J J^T, and whether s_min(J) >= SIGMA_SAFE:
+    exactly when G - SIGMA_SAFE^2 I is positive definite, i.e. when its Cholesky works."""
+    shifted = G.copy()
+    for i in range(G.shape[0]):
+        shifted[i, i] -= SIGMA2
+    _, safe = cholesky(shifted)
+    L, ok = cholesky(G)
+    return L, safe and ok
 
 
 @njit(cache=True)
 def damping(G: np.ndarray) -> tuple[float, np.ndarray, bool]:
     """lambda^2 for the Gram matrix G = J J^T, its Cholesky factor with the damping added,
     and whether the factorisation worked."""
-    L, ok = cholesky(G)
-    if ok and 1.0 / trace_inverse(L) >= SIGMA2:
+    L, safe = well_conditioned(G)
+    if safe:
         return 0.0, L, True
     lam_min = np.linalg.eigvalsh(G)[0]
     lam2 = singular_damping(np.sqrt(max(lam_min, 0.0)))
@@ -123,7 +119,7 @@ def transport(d: np.ndarray, J: np.ndarray) -> np.ndarray:
 SMALL = 4096
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """A @ B."""
     m, k = A.shape
@@ -139,7 +135,7 @@ def mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return C
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """A @ x."""
     m, k = A.shape
@@ -152,7 +148,7 @@ def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def gram(J: np.ndarray) -> np.ndarray:
     """J @ J.T."""
     m, k = J.shape
@@ -436,8 +432,8 @@ def qp_equality_solution(
             for k in range(ncols[i]):
                 A[row, cols[i, k] - 6] = 1.0
                 row += 1
-    L, ok = cholesky(gram(A))
-    if not ok or 1.0 / trace_inverse(L) < SIGMA2:
+    L, safe = well_conditioned(gram(A))
+    if not safe:
         return np.zeros(n), np.zeros(nv), 0
     residual = np.empty((rows, 1))
     residual[:, 0] = b - mv(A, x_posture)

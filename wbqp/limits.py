@@ -49,8 +49,7 @@ class JointLimits:
 
     def active(self, x: FloatArray, lb: FloatArray, ub: FloatArray, tol: float = 1e-9) -> list[str]:
         """Names of the joints whose rate sits on a bound."""
-        hit = (x <= lb + tol) | (x >= ub - tol)
-        return [self.names[i] for i in np.flatnonzero(hit)] if hit.any() else []
+        return [self.names[i] for i in at_bounds(x, lb, ub, tol)]
 
 
 @njit(cache=True)
@@ -79,3 +78,9 @@ def joint_bounds(
                 lo, hi = (hi, hi) if lo > 0 else (lo, lo)
         lb[i], ub[i] = lo, hi
     return lb, ub
+
+
+@njit(cache=True)
+def at_bounds(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, tol: float) -> list[int]:
+    """Indices i with x_i within tol of lb_i or ub_i."""
+    return [i for i in range(len(x)) if x[i] <= lb[i] + tol or x[i] >= ub[i] - tol]

@@ -26,12 +26,12 @@ from wbqp.control.posture import PostureController
 from wbqp.errors import InputError
 from wbqp.kinematics import Kinematics
 from wbqp.robot import FEET, LIMBS, FloatArray, Robot
-from wbqp.scenario import GRAVITY, Scenario
+from wbqp.scenario import Scenario
 from wbqp.solvers import Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile
-from wbqp.tasks import build_command
+from wbqp.tick import make_tick
 from wbqp.zmp import ZmpMeter
 
 SOLVERS = ("qp", "fsem", "placo")
@@ -125,8 +125,8 @@ def run(
     )
     q = robot.q_nominal.copy()
     rec.q[0] = q
-    _warm_up(task, kin, scenario, solver, contacts)
-    v_hold = np.zeros(model.nv)
+    tick = make_tick(robot, solver, controller, contacts, dt)
+    _warm_up(task, robot, kin, scenario, solver, contacts)
     for k in range(T):
         start = time.perf_counter()
         kin.update(q)
@@ -153,25 +153,16 @@ def run(
         eps = disturbance.at(k * dt)
         rec.eps[k] = eps
         start = time.perf_counter()
-        u = controller.command(
-            refs.com, refs.com_velocity, refs.zmp, kin.c, p, c_ddot, GRAVITY / kin.c[2]
-        )
-        executed = u.copy()
-        executed[:2] += eps  # Eq. (27): the CoM moves at u + eps
-        cmd = build_command(refs, kin, executed)
-        sol = solver.solve(kin, cmd, dt)
-        v = sol.v
-        if not sol.ok or not np.all(np.isfinite(v)):
+        q_next, sol = tick(kin, refs, p, c_ddot, eps)
+        if not sol.ok:
             rec.failures += 1
-            rec.failure = rec.failure or f"tick {k}: {sol.message or 'non-finite rates'}"
-            v = v_hold  # the robot holds still for this tick: limits and contacts are kept
+            rec.failure = rec.failure or f"tick {k}: {sol.message}"
         for name, residual in sol.unmet.items():
             rec.unmet[name] = max(rec.unmet.get(name, 0.0), residual)
             rec.unmet_ticks[name] = rec.unmet_ticks.get(name, 0) + 1
         rec.cascade_ticks += sol.cascade
         for joint in sol.active:
             rec.active_limits[joint] = rec.active_limits.get(joint, 0) + 1
-        q_next = contacts.step(q, v, dt, refs, kin)
         rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
         if not np.all(np.isfinite(q_next)):
             rec.aborted = True
@@ -187,13 +178,15 @@ def run(
 
 
 def _warm_up(
-    task: TaskFile, kin: Kinematics, scenario: Scenario, solver: Solver, contacts: ContactKeeper
+    task: TaskFile,
+    robot: Robot,
+    kin: Kinematics,
+    scenario: Scenario,
+    solver: Solver,
+    contacts: ContactKeeper,
 ) -> None:
-    """One untimed tick on the initial state, so compiling (or loading) the numba kernels
-    does not land in the first timed tick (about 0.2 s from the cache)."""
-    refs = scenario.at(0, kin)
-    u = PostureController(task.controller.kp, task.controller.kc, task.dt).command(
-        refs.com, refs.com_velocity, refs.zmp, kin.c, kin.c[:2], np.zeros(3), GRAVITY / kin.c[2]
-    )
-    solver.solve(kin, build_command(refs, kin, u), task.dt)
-    contacts.step(kin.q, np.zeros(kin.model.nv), task.dt, refs, kin)
+    """One untimed tick on the initial state, with a controller of its own, so compiling (or
+    loading) the numba kernels does not land in the first timed tick (0.2 s from the cache)."""
+    controller = PostureController(task.controller.kp, task.controller.kc, task.dt)
+    tick = make_tick(robot, solver, controller, contacts, task.dt)
+    tick(kin, scenario.at(0, kin), kin.c[:2].copy(), np.zeros(3), np.zeros(2))

@@ -92,6 +92,11 @@ class QpSolver:
             x_eq, v, status = self.equality_solution(kin, cmd, x_posture, lb, ub)
             if status == 2:
                 return Solution(v, active=self.limits.active(x_eq, lb, ub))
+        return self.resolve(kin, cmd, lb, ub)
+
+    def resolve(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
+        """The tick when the shortcut does not apply: the hierarchy without bounds by
+        nullspace projections, then the cascade if that leaves the bounds [lb, ub]."""
         if self._stack is None or self._stack.kin is not kin:
             self._stack = StackBuilder(kin, self.posture_gain)
         stack = self._stack

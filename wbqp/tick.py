@@ -1,0 +1,314 @@
+"""One control tick after the kinematics, as one compiled call: the run loop's fast path.
+
+In order, each step the kernel of its own module:
+  1. u by the posture law, Eq. (30) (`wbqp.control.posture.posture_law`), plus the
+     disturbance of Eq. (27);
+  2. the Command's feedback twists (`wbqp.fast.command_twists`, see wbqp.tasks);
+  3. the resolution: FSEM (`wbqp.fast.fsem_rates`) or the QP's exact shortcut inside the
+     joint bounds (`wbqp.limits.joint_bounds`, `wbqp.fast.qp_equality_solution`);
+  4. q (+) v dt with the contacts held (`wbqp.contacts.advance`).
+It is the same sequence as the Python path (PostureController, build_command,
+Solver.solve, ContactKeeper.step) in one call instead of a dozen, which at these sizes is
+most of the time of a tick. When the QP's shortcut does not apply (the bounds bind, or the
+stack is near singular) it stops after step 2 and the run loop finishes the tick with the
+cascade (`QpSolver.resolve`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from wbqp.contacts import ContactKeeper, advance
+from wbqp.control.posture import PostureController, posture_law
+from wbqp.fast import command_twists, fsem_rates, qp_equality_solution
+from wbqp.kinematics import Kinematics
+from wbqp.limits import joint_bounds
+from wbqp.robot import LIMBS, FloatArray, Robot
+from wbqp.scenario import GRAVITY, References
+from wbqp.solvers import Solution, Solver
+from wbqp.solvers.fsem import FsemSolver
+from wbqp.solvers.qp import QpSolver
+from wbqp.tasks import MAX_FEEDBACK, Command, build_command, role_masks
+
+DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
+
+
+@njit(cache=True)
+def compiled_tick(
+    q: np.ndarray,
+    Jf: np.ndarray,
+    Jcom: np.ndarray,
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    c: np.ndarray,
+    R_o: np.ndarray,
+    r_o: np.ndarray,
+    base: int,
+    foot: int,
+    embedded: np.ndarray,
+    still: np.ndarray,
+    ref_pos: np.ndarray,
+    ref_rot: np.ndarray,
+    ref_twist: np.ndarray,
+    gains: np.ndarray,
+    body_rot: np.ndarray,
+    body_w: np.ndarray,
+    body_gain: float,
+    c_d: np.ndarray,
+    c_d_dot: np.ndarray,
+    p_d: np.ndarray,
+    p_prev: np.ndarray,
+    c_ddot_prev: np.ndarray,
+    eps: np.ndarray,
+    kp: float,
+    kc: float,
+    dt: float,
+    u_prev: np.ndarray,
+    c_prev: np.ndarray,
+    qp: bool,
+    shortcut: bool,
+    cols: np.ndarray,
+    ncols: np.ndarray,
+    posture_gain: float,
+    q_nominal: np.ndarray,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    v_max: np.ndarray,
+    position_limits: bool,
+    velocity_limits: bool,
+    braking: float,
+    joints: np.ndarray,
+    axes: np.ndarray,
+    placements: np.ndarray,
+    frame_joints: np.ndarray,
+    frame_placements: np.ndarray,
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The module docstring's steps. Returns (status, q_next, v, u + eps, twists, w_d, lb/ub
+    stacked (2, n)); the controller's state u_prev, c_prev is updated in place. `foot` is
+    the support foot other than the base limb (-1: none), q_min/q_max the full model's."""
+    u = posture_law(
+        c_d, c_d_dot, p_d, c, p_prev, c_ddot_prev, GRAVITY / c[2], kp, kc, dt, u_prev, c_prev
+    )
+    u_prev[:] = u
+    c_prev[:] = c
+    u[:2] += eps  # Eq. (27): the CoM moves at u + eps
+    twists, w_d = command_twists(
+        positions,
+        rotations,
+        ref_pos,
+        ref_rot,
+        ref_twist,
+        gains,
+        R_o,
+        body_rot,
+        body_w,
+        body_gain,
+        MAX_FEEDBACK[0],
+        MAX_FEEDBACK[1],
+    )
+    n = len(q_nominal)
+    bounds = np.empty((2, n))
+    if qp:
+        bounds[0], bounds[1] = joint_bounds(
+            q[7:], dt, q_min[7:], q_max[7:], v_max, position_limits, velocity_limits, braking
+        )
+        if not shortcut:
+            return CASCADE, q, np.zeros(len(q) - 1), u, twists, w_d, bounds
+        x_posture = posture_gain * (q_nominal - q[7:])
+        _, v, status = qp_equality_solution(
+            Jf,
+            Jcom,
+            positions,
+            r_o,
+            R_o,
+            cols,
+            ncols,
+            base,
+            embedded,
+            twists,
+            still,
+            u,
+            w_d,
+            x_posture,
+            bounds[0],
+            bounds[1],
+        )
+        if status != 2:
+            return CASCADE, q, v, u, twists, w_d, bounds
+    else:
+        v = fsem_rates(
+            Jf, Jcom, positions, r_o, R_o, c, cols, ncols, base, embedded, twists, u, w_d
+        )
+    result = DONE
+    if not np.all(np.isfinite(v)):
+        result = NON_FINITE
+        v = np.zeros(len(v))  # the robot holds still for this tick
+    q_next = advance(
+        joints,
+        axes,
+        placements,
+        frame_joints,
+        frame_placements,
+        q,
+        v,
+        dt,
+        base,
+        foot,
+        ref_rot,
+        ref_pos,
+        Jf,
+        cols,
+        ncols,
+        q_min,
+        q_max,
+    )
+    return result, q_next, v, u, twists, w_d, bounds
+
+
+class Tick:
+    """One tick after the kinematics: (q_next, what the solver said) from the references,
+    the ZMP p_{k-1} and CoM acceleration c''_{k-1} measured one tick earlier, and eps."""
+
+    def __init__(
+        self, solver: Solver, controller: PostureController, contacts: ContactKeeper, dt: float
+    ) -> None:
+        self.solver, self.controller, self.contacts, self.dt = solver, controller, contacts, dt
+
+    def __call__(
+        self,
+        kin: Kinematics,
+        refs: References,
+        p_prev: FloatArray,
+        c_ddot_prev: FloatArray,
+        eps: FloatArray,
+    ) -> tuple[FloatArray, Solution]:
+        """The Python composition: PostureController, build_command, Solver.solve, advance."""
+        u = self.controller.command(
+            refs.com, refs.com_velocity, refs.zmp, kin.c, p_prev, c_ddot_prev, GRAVITY / kin.c[2]
+        )
+        executed = u.copy()
+        executed[:2] += eps  # Eq. (27): the CoM moves at u + eps
+        return self.advance(
+            kin, refs, self.solver.solve(kin, build_command(refs, kin, executed), self.dt)
+        )
+
+    def advance(
+        self, kin: Kinematics, refs: References, sol: Solution
+    ) -> tuple[FloatArray, Solution]:
+        """q (+) v dt with the contacts held; a failed or non-finite v holds the robot still
+        for this tick, which keeps its limits and contacts."""
+        if not sol.ok or not np.all(np.isfinite(sol.v)):
+            sol = Solution(
+                np.zeros(kin.model.nv), ok=False, message=sol.message or "non-finite rates"
+            )
+        return self.contacts.step(kin.q, sol.v, self.dt, refs, kin), sol
+
+
+class CompiledTick(Tick):
+    """`compiled_tick` bound to one robot, solver (FSEM or QP) and controller."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        solver: FsemSolver | QpSolver,
+        controller: PostureController,
+        contacts: ContactKeeper,
+        dt: float,
+    ) -> None:
+        super().__init__(solver, controller, contacts, dt)
+        model = robot.model
+        nj = model.nv - 6
+        self.qp = solver if isinstance(solver, QpSolver) else None
+        if self.qp is not None:
+            lim = self.qp.limits
+            limits: tuple[Any, ...] = (lim.v_max, lim.position, lim.velocity, lim.braking)
+            posture: tuple[Any, ...] = (self.qp.posture_gain, self.qp.q_nominal)
+            shortcut = self.qp.unconstrained_first
+        else:
+            limits = (np.full(nj, np.inf), False, False, 0.0)
+            posture = (0.0, np.zeros(nj))
+            shortcut = False
+        self._solver_args = (
+            self.qp is not None,
+            shortcut,
+            robot.limb_cols,
+            robot.limb_ncols,
+            *posture,
+            model.lowerPositionLimit,
+            model.upperPositionLimit,
+            *limits,
+        )
+        self._tree_args: tuple[Any, ...] = ()
+
+    def __call__(
+        self,
+        kin: Kinematics,
+        refs: References,
+        p_prev: FloatArray,
+        c_ddot_prev: FloatArray,
+        eps: FloatArray,
+    ) -> tuple[FloatArray, Solution]:
+        """`compiled_tick`, finished by the QP's cascade when the shortcut does not apply."""
+        ctl = self.controller
+        if ctl.c_prev is None:
+            ctl.c_prev = kin.c.copy()
+        if not self._tree_args:
+            t = kin.tree
+            self._tree_args = (t.joints, t.axes, t.placements, t.frame_joints, t.frame_placements)
+        base = LIMBS.index(refs.base_limb)
+        foot = next((LIMBS.index(f) for f in refs.support if f != refs.base_limb), -1)
+        embedded, still = role_masks(refs.roles)
+        status, q_next, v, executed, twists, w_d, bounds = compiled_tick(
+            kin.q,
+            kin.Jf,
+            kin.Jcom,
+            kin.positions,
+            kin.rotations,
+            kin.c,
+            kin.R_o,
+            kin.r_o,
+            base,
+            foot,
+            embedded,
+            still,
+            refs.ref_pos,
+            refs.ref_rot,
+            refs.ref_twist,
+            refs.gains,
+            refs.body_rotation,
+            refs.body_angular_velocity,
+            refs.body_gain,
+            refs.com,
+            refs.com_velocity,
+            refs.zmp,
+            p_prev,
+            c_ddot_prev,
+            eps,
+            ctl.kp,
+            ctl.kc,
+            ctl.dt,
+            ctl.u_prev,
+            ctl.c_prev,
+            *self._solver_args,
+            *self._tree_args,
+        )
+        if status == NON_FINITE:
+            return q_next, Solution(v, ok=False, message="non-finite rates")
+        if self.qp is None:
+            return q_next, Solution(v)
+        if status == CASCADE:
+            cmd = Command(base, refs.roles, twists, executed, w_d)
+            return self.advance(kin, refs, self.qp.resolve(kin, cmd, bounds[0], bounds[1]))
+        return q_next, Solution(v, active=self.qp.limits.active(v[6:], bounds[0], bounds[1]))
+
+
+def make_tick(
+    robot: Robot, solver: Solver, controller: PostureController, contacts: ContactKeeper, dt: float
+) -> Tick:
+    """The compiled tick for wbqp's solvers, the Python one for the others (placo)."""
+    if isinstance(solver, FsemSolver | QpSolver):
+        return CompiledTick(robot, solver, controller, contacts, dt)
+    return Tick(solver, controller, contacts, dt)
