@@ -14,7 +14,7 @@ from numba import njit
 
 from wbqp.fast import log3, lu_solve, mm, mv, quat_to_rotation, rotation_to_quat
 from wbqp.kinematics import Kinematics
-from wbqp.robot import LIMBS, FloatArray, Robot
+from wbqp.robot import FloatArray, Robot
 from wbqp.scenario import References
 from wbqp.tree import chain_placement, integrate
 
@@ -34,7 +34,6 @@ class ContactKeeper:
         sits at C M. One Newton step on its leg, with the leg's world-aligned Jacobian of this
         tick (`kin`, one step of 1e-3 rad away), brings an integration error of 1e-6 m under
         1e-10 m."""
-        others = [LIMBS.index(f) for f in refs.support if f != refs.base_limb]
         t = kin.tree
         return advance(
             t.joints,
@@ -45,8 +44,8 @@ class ContactKeeper:
             q,
             v,
             dt,
-            LIMBS.index(refs.base_limb),
-            others[0] if others else -1,
+            refs.base_index,
+            refs.foot_index,
             refs.ref_rot,
             refs.ref_pos,
             kin.Jf,

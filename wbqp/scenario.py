@@ -17,6 +17,7 @@ w_n = sqrt(g / c_d,z) in motion phases, planned in walks.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
@@ -45,6 +46,16 @@ class PoseReference:
     twist: FloatArray  # [v; w] world frame [m/s, rad/s]
 
 
+ROLES = ("base", "contact", "hold", "target", "still")  # what each limb does in a tick
+
+
+@cache
+def role_masks(roles: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Which limbs are embedded (contact, hold, target) and which are held still."""
+    embedded = np.array([r in ("contact", "hold", "target") for r in roles])
+    return embedded, np.array([r == "still" for r in roles])
+
+
 @dataclass
 class References:
     """What the task file asks for at one tick."""
@@ -64,7 +75,11 @@ class References:
     com_goal: FloatArray = field(default_factory=lambda: np.zeros(3))  # c_d at the phase end
     target_ends: dict[LimbName, pin.SE3] = field(default_factory=dict)  # where the phase puts them
     # the same per limb in LIMBS order, for the compiled kernels (filled by Scenario.at)
-    roles: tuple[str, ...] = ()  # wbqp.tasks.ROLES
+    roles: tuple[str, ...] = ()  # ROLES
+    base_index: int = 0  # LIMBS index of the base limb
+    foot_index: int = -1  # of the other support foot, -1 if none
+    embedded_mask: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
+    still_mask: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
     gains: FloatArray = field(default_factory=lambda: np.zeros(4))  # feedback gain [1/s], 0: none
     body_gain: float = 0.0  # [1/s]
     ref_pos: FloatArray = field(default_factory=lambda: np.zeros((4, 3)))
@@ -89,6 +104,10 @@ class References:
             self.gains[i] = 1.0 / dt if contact else task_gain
         self.roles = tuple(roles)
         self.body_gain = task_gain
+        self.base_index = LIMBS.index(self.base_limb)
+        others = [LIMBS.index(f) for f in self.support if f != self.base_limb]
+        self.foot_index = others[0] if others else -1
+        self.embedded_mask, self.still_mask = role_masks(self.roles)
 
 
 def phase_duration(phase: MotionPhase | WalkPhase) -> float:

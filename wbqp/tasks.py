@@ -10,23 +10,13 @@ not drift.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
 import numpy as np
 
 from wbqp.fast import command_twists
 from wbqp.kinematics import Kinematics
 from wbqp.robot import LIMBS, FloatArray, LimbName
-from wbqp.scenario import References
-
-ROLES = ("base", "contact", "hold", "target", "still")
-
-
-@cache
-def role_masks(roles: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Which limbs are embedded (contact, hold, target) and which are held still."""
-    embedded = np.array([r in ("contact", "hold", "target") for r in roles])
-    return embedded, np.array([r == "still" for r in roles])
+from wbqp.scenario import References, role_masks
 
 
 @dataclass
@@ -34,7 +24,7 @@ class Command:
     """Per limb (LIMBS order): its role, and the desired twist of the embedded ones."""
 
     base_index: int
-    roles: tuple[str, ...]  # ROLES, one per limb
+    roles: tuple[str, ...]  # wbqp.scenario.ROLES, one per limb
     twists: FloatArray  # (4, 6) world twists of the embedded limbs [m/s, rad/s]
     com_velocity: FloatArray  # u (3,) [m/s]
     body_angular_velocity: FloatArray  # w_o,d (3,) [rad/s]
@@ -112,4 +102,4 @@ def build_command(refs: References, kin: Kinematics, u: FloatArray) -> Command:
         refs.body_gain,
         *MAX_FEEDBACK,
     )
-    return Command(LIMBS.index(refs.base_limb), refs.roles, twists, u, w_d)
+    return Command(refs.base_index, refs.roles, twists, u, w_d)

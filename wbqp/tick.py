@@ -31,7 +31,7 @@ from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.qp import QpSolver
-from wbqp.tasks import MAX_FEEDBACK, Command, build_command, role_masks
+from wbqp.tasks import MAX_FEEDBACK, Command, build_command
 
 DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
 
@@ -85,17 +85,23 @@ def compiled_tick(
     placements: np.ndarray,
     frame_joints: np.ndarray,
     frame_placements: np.ndarray,
-) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The module docstring's steps. Returns (status, q_next, v, u + eps, twists, w_d, lb/ub
-    stacked (2, n)); the controller's state u_prev, c_prev is updated in place. `foot` is
-    the support foot other than the base limb (-1: none), q_min/q_max the full model's."""
-    u = posture_law(
+    v: np.ndarray,
+    u: np.ndarray,
+    twists: np.ndarray,
+    w_d: np.ndarray,
+    bounds: np.ndarray,
+) -> tuple[int, np.ndarray]:
+    """The module docstring's steps. Returns (status, q_next) and fills v, u (+ eps),
+    twists, w_d and bounds (lb; ub); the controller's state u_prev, c_prev is updated in
+    place. `foot` is the support foot other than the base limb (-1: none), q_min/q_max the
+    full model's."""
+    u[:] = posture_law(
         c_d, c_d_dot, p_d, c, p_prev, c_ddot_prev, GRAVITY / c[2], kp, kc, dt, u_prev, c_prev
     )
     u_prev[:] = u
     c_prev[:] = c
     u[:2] += eps  # Eq. (27): the CoM moves at u + eps
-    twists, w_d = command_twists(
+    twists[:], w_d[:] = command_twists(
         positions,
         rotations,
         ref_pos,
@@ -109,16 +115,14 @@ def compiled_tick(
         MAX_FEEDBACK[0],
         MAX_FEEDBACK[1],
     )
-    n = len(q_nominal)
-    bounds = np.empty((2, n))
     if qp:
         bounds[0], bounds[1] = joint_bounds(
             q[7:], dt, q_min[7:], q_max[7:], v_max, position_limits, velocity_limits, braking
         )
         if not shortcut:
-            return CASCADE, q, np.zeros(len(q) - 1), u, twists, w_d, bounds
+            return CASCADE, q
         x_posture = posture_gain * (q_nominal - q[7:])
-        _, v, status = qp_equality_solution(
+        _, v[:], status = qp_equality_solution(
             Jf,
             Jcom,
             positions,
@@ -137,15 +141,15 @@ def compiled_tick(
             bounds[1],
         )
         if status != 2:
-            return CASCADE, q, v, u, twists, w_d, bounds
+            return CASCADE, q
     else:
-        v = fsem_rates(
+        v[:] = fsem_rates(
             Jf, Jcom, positions, r_o, R_o, c, cols, ncols, base, embedded, twists, u, w_d
         )
     result = DONE
     if not np.all(np.isfinite(v)):
         result = NON_FINITE
-        v = np.zeros(len(v))  # the robot holds still for this tick
+        v[:] = 0.0  # the robot holds still for this tick
     q_next = advance(
         joints,
         axes,
@@ -165,7 +169,7 @@ def compiled_tick(
         q_min,
         q_max,
     )
-    return result, q_next, v, u, twists, w_d, bounds
+    return result, q_next
 
 
 class Tick:
@@ -231,7 +235,7 @@ class CompiledTick(Tick):
             limits = (np.full(nj, np.inf), False, False, 0.0)
             posture = (0.0, np.zeros(nj))
             shortcut = False
-        self._solver_args = (
+        self._solver_args: tuple[Any, ...] = (
             self.qp is not None,
             shortcut,
             robot.limb_cols,
@@ -242,6 +246,12 @@ class CompiledTick(Tick):
             *limits,
         )
         self._tree_args: tuple[Any, ...] = ()
+        self.v = np.zeros(model.nv)  # the kernel's outputs, valid until the next tick
+        self.u = np.zeros(3)
+        self.twists = np.zeros((len(LIMBS), 6))
+        self.w_d = np.zeros(3)
+        self.bounds = np.zeros((2, nj))
+        self._outputs: tuple[Any, ...] = (self.v, self.u, self.twists, self.w_d, self.bounds)
 
     def __call__(
         self,
@@ -258,10 +268,7 @@ class CompiledTick(Tick):
         if not self._tree_args:
             t = kin.tree
             self._tree_args = (t.joints, t.axes, t.placements, t.frame_joints, t.frame_placements)
-        base = LIMBS.index(refs.base_limb)
-        foot = next((LIMBS.index(f) for f in refs.support if f != refs.base_limb), -1)
-        embedded, still = role_masks(refs.roles)
-        status, q_next, v, executed, twists, w_d, bounds = compiled_tick(
+        status, q_next = compiled_tick(
             kin.q,
             kin.Jf,
             kin.Jcom,
@@ -270,10 +277,10 @@ class CompiledTick(Tick):
             kin.c,
             kin.R_o,
             kin.r_o,
-            base,
-            foot,
-            embedded,
-            still,
+            refs.base_index,
+            refs.foot_index,
+            refs.embedded_mask,
+            refs.still_mask,
             refs.ref_pos,
             refs.ref_rot,
             refs.ref_twist,
@@ -294,15 +301,19 @@ class CompiledTick(Tick):
             ctl.c_prev,
             *self._solver_args,
             *self._tree_args,
+            *self._outputs,
         )
+        v, lb, ub = self.v, self.bounds[0], self.bounds[1]
         if status == NON_FINITE:
             return q_next, Solution(v, ok=False, message="non-finite rates")
         if self.qp is None:
             return q_next, Solution(v)
         if status == CASCADE:
-            cmd = Command(base, refs.roles, twists, executed, w_d)
-            return self.advance(kin, refs, self.qp.resolve(kin, cmd, bounds[0], bounds[1]))
-        return q_next, Solution(v, active=self.qp.limits.active(v[6:], bounds[0], bounds[1]))
+            cmd = Command(
+                refs.base_index, refs.roles, self.twists.copy(), self.u.copy(), self.w_d.copy()
+            )
+            return self.advance(kin, refs, self.qp.resolve(kin, cmd, lb, ub))
+        return q_next, Solution(v, active=self.qp.limits.active(v[6:], lb, ub))
 
 
 def make_tick(
