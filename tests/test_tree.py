@@ -14,7 +14,7 @@ from wbqp.tree import chain_placement, integrate
 
 from .conftest import random_configuration
 
-ROBOTS = ("talos", "g1", "talos_full", "g1_full")
+ROBOTS = ("talos", "g1", "talos_full", "g1_full", "romeo")  # romeo: unaligned axes
 
 
 @pytest.fixture(scope="module", params=ROBOTS)

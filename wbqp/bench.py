@@ -178,7 +178,7 @@ def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, fl
     return best(results), problems
 
 
-SCALING_ROBOTS = ("g1", "talos", "g1_full", "talos_full")
+SCALING_ROBOTS = ("g1", "talos", "g1_full", "talos_full", "romeo")
 SCALING_TASK = """\
 name: scaling_{robot}
 robot: {robot}
