@@ -231,27 +231,16 @@ def log3(R: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def saturate(v: np.ndarray, limit: float) -> np.ndarray:
-    norm = np.sqrt(np.sum(v * v))
-    return v if norm <= limit else v * (limit / norm)
-
-
-@njit(cache=True)
-def feedback_twist(
-    p: np.ndarray,
-    R: np.ndarray,
-    p_ref: np.ndarray,
-    R_ref: np.ndarray,
-    ff: np.ndarray,
-    gain: float,
-    max_v: float,
-    max_w: float,
-) -> np.ndarray:
-    """ff + sat(gain [p_ref - p; log(R_ref R^T)]) [m/s, rad/s] (wbqp.tasks)."""
-    out = ff.copy()
-    out[:3] += saturate(gain * (p_ref - p), max_v)
-    out[3:] += saturate(gain * log3(mm(R_ref, R.T)), max_w)
-    return out
+def _add_saturated(
+    out: np.ndarray, row: int, start: int, e: np.ndarray, gain: float, limit: float
+) -> None:
+    """out[row, start:start + 3] += sat(gain e): gain e scaled down to norm `limit`."""
+    scale = gain
+    norm = gain * np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    if norm > limit:
+        scale *= limit / norm
+    for k in range(3):
+        out[row, start + k] += scale * e[k]
 
 
 @njit(cache=True)
@@ -269,22 +258,18 @@ def command_twists(
     max_v: float,
     max_w: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Every limb's feedback twist (gain 0: none) and the body's (wbqp.tasks.build_command)."""
-    twists = np.zeros((positions.shape[0], 6))
-    for i in range(positions.shape[0]):
+    """Every limb's feedback twist ff + sat(gain [p_ref - p; log(R_ref R^T)]) [m/s, rad/s]
+    (gain 0: none) and the body's (wbqp.tasks.build_command)."""
+    n = positions.shape[0]
+    twists = np.zeros((n, 6))
+    for i in range(n):
         if gains[i] > 0.0:
-            twists[i] = feedback_twist(
-                positions[i],
-                rotations[i],
-                ref_pos[i],
-                ref_rot[i],
-                ref_twist[i],
-                gains[i],
-                max_v,
-                max_w,
-            )
-    w_d = body_w + saturate(body_gain * log3(mm(body_rot, R_o.T)), max_w)
-    return twists, w_d
+            twists[i] = ref_twist[i]
+            _add_saturated(twists, i, 0, ref_pos[i] - positions[i], gains[i], max_v)
+            _add_saturated(twists, i, 3, log3(mm(ref_rot[i], rotations[i].T)), gains[i], max_w)
+    w_d = body_w.copy().reshape(1, 3)
+    _add_saturated(w_d, 0, 0, log3(mm(body_rot, R_o.T)), body_gain, max_w)
+    return twists, w_d[0]
 
 
 @njit(cache=True)
