@@ -1,7 +1,7 @@
 """The run loop: one pass through a task file's phases with one solver.
 
 Per tick k (period dt):
-  1. kinematics at q_k;
+  1. kinematics at q_k (computed at the end of tick k-1, wbqp.tick);
   2. references of the phase (wbqp.scenario);
   3. the posture controller's u (Eq. 30) from the CoM and the multibody ZMP measured one
      tick earlier (the ZMP needs the acceleration, hence the delay);
@@ -9,7 +9,7 @@ Per tick k (period dt):
   5. q_{k+1} = q_k (+) v dt, then the contacts are held exactly (wbqp.contacts): the base
      pose re-anchored on the base limb, the other support foot put back by Newton steps.
 `tick_time` covers 1, 3, 4 and 5 (not the ZMP measurement, which stands in for sensing,
-nor logging).
+nor logging): tick k's time holds the kinematics at q_{k+1}, the first one those at q_0.
 """
 
 from __future__ import annotations
@@ -127,10 +127,10 @@ def run(
     rec.q[0] = q
     tick = make_tick(robot, solver, controller, contacts, dt)
     _warm_up(task, robot, kin, scenario, solver, contacts)
+    start = time.perf_counter()
+    kin.update(q)  # later ticks end with the kinematics of the next one
+    elapsed = time.perf_counter() - start
     for k in range(T):
-        start = time.perf_counter()
-        kin.update(q)
-        elapsed = time.perf_counter() - start
         refs = scenario.at(k, kin)
         rec.com_ref[k] = refs.com
         rec.zmp_ref[k] = refs.zmp
@@ -164,6 +164,7 @@ def run(
         for joint in sol.active:
             rec.active_limits[joint] = rec.active_limits.get(joint, 0) + 1
         rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
+        elapsed = 0.0
         if not np.all(np.isfinite(q_next)):
             rec.aborted = True
             break

@@ -6,7 +6,8 @@ In order, each step the kernel of its own module:
   2. the Command's feedback twists (`wbqp.fast.command_twists`, see wbqp.tasks);
   3. the resolution: FSEM (`wbqp.fast.fsem_rates`) or the QP's exact shortcut inside the
      joint bounds (`wbqp.limits.joint_bounds`, `wbqp.fast.qp_equality_solution`);
-  4. q (+) v dt with the contacts held (`wbqp.contacts.advance`).
+  4. q (+) v dt with the contacts held (`wbqp.contacts.advance`);
+  5. the kinematics at the new configuration, for the next tick (`wbqp.tree`).
 It is the same sequence as the Python path (PostureController, build_command,
 Solver.solve, ContactKeeper.step) in one call instead of a dozen, which at these sizes is
 most of the time of a tick. When the QP's shortcut does not apply (the bounds bind, or the
@@ -32,6 +33,7 @@ from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.qp import QpSolver
 from wbqp.tasks import MAX_FEEDBACK, Command, build_command
+from wbqp.tree import tree_kinematics
 
 DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
 
@@ -39,13 +41,14 @@ DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
 @njit(cache=True)
 def compiled_tick(
     q: np.ndarray,
-    Jf: np.ndarray,
-    Jcom: np.ndarray,
+    oR: np.ndarray,
+    op: np.ndarray,
+    oa: np.ndarray,
     positions: np.ndarray,
     rotations: np.ndarray,
+    Jf: np.ndarray,
     c: np.ndarray,
-    R_o: np.ndarray,
-    r_o: np.ndarray,
+    Jcom: np.ndarray,
     base: int,
     foot: int,
     embedded: np.ndarray,
@@ -83,6 +86,7 @@ def compiled_tick(
     joints: np.ndarray,
     axes: np.ndarray,
     placements: np.ndarray,
+    inertias: np.ndarray,
     frame_joints: np.ndarray,
     frame_placements: np.ndarray,
     v: np.ndarray,
@@ -91,10 +95,12 @@ def compiled_tick(
     w_d: np.ndarray,
     bounds: np.ndarray,
 ) -> tuple[int, np.ndarray]:
-    """The module docstring's steps. Returns (status, q_next) and fills v, u (+ eps),
+    """The module docstring's steps, then the kinematics at q_next (`tree_kinematics`, into
+    oR ... Jcom, which held those at q). Returns (status, q_next) and fills v, u (+ eps),
     twists, w_d and bounds (lb; ub); the controller's state u_prev, c_prev is updated in
     place. `foot` is the support foot other than the base limb (-1: none), q_min/q_max the
-    full model's."""
+    full model's. On CASCADE the kinematics are left at q."""
+    R_o, r_o = oR[1], op[1]
     u[:] = posture_law(
         c_d, c_d_dot, p_d, c, p_prev, c_ddot_prev, GRAVITY / c[2], kp, kc, dt, u_prev, c_prev
     )
@@ -169,12 +175,30 @@ def compiled_tick(
         q_min,
         q_max,
     )
+    tree_kinematics(
+        joints,
+        axes,
+        placements,
+        inertias,
+        frame_joints,
+        frame_placements,
+        q_next,
+        oR,
+        op,
+        oa,
+        positions,
+        rotations,
+        Jf,
+        c,
+        Jcom,
+    )
     return result, q_next
 
 
 class Tick:
-    """One tick after the kinematics: (q_next, what the solver said) from the references,
-    the ZMP p_{k-1} and CoM acceleration c''_{k-1} measured one tick earlier, and eps."""
+    """One tick from the kinematics at q (`kin`) to the kinematics at q_next: (q_next, what
+    the solver said) from the references, the ZMP p_{k-1} and CoM acceleration c''_{k-1}
+    measured one tick earlier, and eps. `kin` is left at q_next."""
 
     def __init__(
         self, solver: Solver, controller: PostureController, contacts: ContactKeeper, dt: float
@@ -202,13 +226,15 @@ class Tick:
     def advance(
         self, kin: Kinematics, refs: References, sol: Solution
     ) -> tuple[FloatArray, Solution]:
-        """q (+) v dt with the contacts held; a failed or non-finite v holds the robot still
-        for this tick, which keeps its limits and contacts."""
+        """q (+) v dt with the contacts held, and `kin` updated there; a failed or non-finite
+        v holds the robot still for this tick, which keeps its limits and contacts."""
         if not sol.ok or not np.all(np.isfinite(sol.v)):
             sol = Solution(
                 np.zeros(kin.model.nv), ok=False, message=sol.message or "non-finite rates"
             )
-        return self.contacts.step(kin.q, sol.v, self.dt, refs, kin), sol
+        q_next = self.contacts.step(kin.q, sol.v, self.dt, refs, kin)
+        kin.update(q_next)
+        return q_next, sol
 
 
 class CompiledTick(Tick):
@@ -267,16 +293,24 @@ class CompiledTick(Tick):
             ctl.c_prev = kin.c.copy()
         if not self._tree_args:
             t = kin.tree
-            self._tree_args = (t.joints, t.axes, t.placements, t.frame_joints, t.frame_placements)
+            self._tree_args = (
+                t.joints,
+                t.axes,
+                t.placements,
+                t.inertias,
+                t.frame_joints,
+                t.frame_placements,
+            )
         status, q_next = compiled_tick(
             kin.q,
-            kin.Jf,
-            kin.Jcom,
+            kin.oR,
+            kin.op,
+            kin.oa,
             kin.positions,
             kin.rotations,
+            kin.Jf,
             kin.c,
-            kin.R_o,
-            kin.r_o,
+            kin.Jcom,
             refs.base_index,
             refs.foot_index,
             refs.embedded_mask,
@@ -304,6 +338,8 @@ class CompiledTick(Tick):
             *self._outputs,
         )
         v, lb, ub = self.v, self.bounds[0], self.bounds[1]
+        if status != CASCADE:
+            kin.q = q_next  # the kernel left the rest of kin there
         if status == NON_FINITE:
             return q_next, Solution(v, ok=False, message="non-finite rates")
         if self.qp is None:
