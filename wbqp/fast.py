@@ -22,31 +22,39 @@ FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/in
 
 
 @njit(cache=True, fastmath=FAST)
-def cholesky(G: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Lower-triangular L with L L^T = G, and whether G was positive definite."""
+def cholesky_into(G: np.ndarray, shift: float, L: np.ndarray) -> bool:
+    """L (lower triangular, in place) with L L^T = G + shift I; whether that is positive
+    definite."""
     n = G.shape[0]
-    L = np.zeros((n, n))
     for j in range(n):
-        s = G[j, j]
+        s = G[j, j] + shift
         for k in range(j):
             s -= L[j, k] * L[j, k]
         if s <= 1e-300:
-            return L, False
+            return False
         d = np.sqrt(s)
         L[j, j] = d
+        for i in range(j):
+            L[i, j] = 0.0
         for i in range(j + 1, n):
             t = G[i, j]
             for k in range(j):
                 t -= L[i, k] * L[j, k]
             L[i, j] = t / d
-    return L, True
+    return True
+
+
+@njit(cache=True)
+def cholesky(G: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Lower-triangular L with L L^T = G, and whether G was positive definite."""
+    L = np.zeros(G.shape)
+    return L, cholesky_into(G, 0.0, L)
 
 
 @njit(cache=True, fastmath=FAST)
-def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """X with (L L^T) X = B, B of shape (n, k)."""
-    n, k = B.shape
-    X = B.copy()
+def cholesky_solve_into(L: np.ndarray, X: np.ndarray) -> None:
+    """X <- (L L^T)^-1 X in place, X of shape (n, k)."""
+    n, k = X.shape
     for c in range(k):
         for i in range(n):
             t = X[i, c]
@@ -58,6 +66,13 @@ def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
             for j in range(i + 1, n):
                 t -= L[j, i] * X[j, c]
             X[i, c] = t / L[i, i]
+
+
+@njit(cache=True)
+def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """X with (L L^T) X = B, B of shape (n, k)."""
+    X = B.copy()
+    cholesky_solve_into(L, X)
     return X
 
 
@@ -65,53 +80,35 @@ def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
 def well_conditioned(G: np.ndarray) -> tuple[np.ndarray, bool]:
     """The Cholesky factor of the Gram matrix G = J J^T, and whether s_min(J) >= SIGMA_SAFE:
     exactly when G - SIGMA_SAFE^2 I is positive definite, i.e. when its Cholesky works."""
-    shifted = G.copy()
-    for i in range(G.shape[0]):
-        shifted[i, i] -= SIGMA2
-    _, safe = cholesky(shifted)
-    L, ok = cholesky(G)
-    return L, safe and ok
+    L = np.zeros(G.shape)
+    safe = cholesky_into(G, -SIGMA2, L)
+    return L, cholesky_into(G, 0.0, L) and safe
 
 
 @njit(cache=True)
-def damping(G: np.ndarray) -> tuple[float, np.ndarray, bool]:
-    """lambda^2 for the Gram matrix G = J J^T, its Cholesky factor with the damping added,
-    and whether the factorisation worked."""
-    L, safe = well_conditioned(G)
-    if safe:
-        return 0.0, L, True
-    lam_min = np.linalg.eigvalsh(G)[0]
-    lam2 = singular_damping(np.sqrt(max(lam_min, 0.0)))
-    n = G.shape[0]
-    Gd = G.copy()
-    for i in range(n):
-        Gd[i, i] += lam2
-    L, ok = cholesky(Gd)
-    return lam2, L, ok
+def damped_factor_into(G: np.ndarray, L: np.ndarray) -> float:
+    """lambda^2 for the Gram matrix G = J J^T (module docstring), and L (in place) the
+    Cholesky factor of G + lambda^2 I."""
+    if cholesky_into(G, -SIGMA2, L):
+        cholesky_into(G, 0.0, L)
+        return 0.0
+    lam2 = singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0)))
+    cholesky_into(G, lam2, L)
+    return lam2
+
+
+@njit(cache=True)
+def damping(G: np.ndarray) -> tuple[float, np.ndarray]:
+    """lambda^2 for the Gram matrix G = J J^T and the Cholesky factor of G + lambda^2 I."""
+    L = np.zeros(G.shape)
+    return damped_factor_into(G, L), L
 
 
 @njit(cache=True)
 def damped_pinv(J: np.ndarray) -> np.ndarray:
     """J^T (J J^T + lambda^2 I)^-1 (module docstring), J of shape (m, n), m <= n."""
-    _, L, _ = damping(gram(J))
+    _, L = damping(gram(J))
     return cholesky_solve(L, J.copy()).T.copy()
-
-
-@njit(cache=True)
-def pinv_apply(J: np.ndarray, L: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """J^T (L L^T)^-1 y: the damped pseudoinverse applied to y, L from `damping`."""
-    return mv(J.T, cholesky_solve(L, y.copy().reshape(-1, 1))[:, 0])
-
-
-@njit(cache=True)
-def transport(d: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """[[I, [d x]], [0, I]] J for J (6, k): twists moved by d [m] (X_i1 of Eq. 11)."""
-    out = J.copy()
-    for k in range(J.shape[1]):
-        out[0, k] += d[1] * J[5, k] - d[2] * J[4, k]
-        out[1, k] += d[2] * J[3, k] - d[0] * J[5, k]
-        out[2, k] += d[0] * J[4, k] - d[1] * J[3, k]
-    return out
 
 
 # Products written out: numba's `@` calls BLAS, whose overhead is several times the
@@ -303,45 +300,104 @@ def fsem_rates(
 
     Jf (L, 6, nv) world-aligned frame Jacobians, Jcom (3, nv), r (L, 3) end positions,
     cols (L, k) each limb's velocity indices (ncols of them), embedded (L,) which limbs
-    are embedded with twists (L, 6); the others (but the base) keep their joints still."""
-    nv = Jcom.shape[1]
-    n1 = ncols[base]
-    c1 = cols[base, :n1]
-    J1 = columns(Jf[base], c1, n1)
-    J_fsem = -J1[:3] + mm(skew(c - r[base]), J1[3:]) + columns(Jcom, c1, n1)
-    c_fsem = u.copy()
-    n_limbs = Jf.shape[0]
-    Js = np.zeros((n_limbs, 6, cols.shape[1]))  # J_i of the embedded limbs
+    are embedded with twists (L, 6); the others (but the base) keep their joints still.
+    Written out in loops over the limbs' columns: no temporary per limb."""
+    nv, n_limbs, n1 = Jcom.shape[1], Jf.shape[0], ncols[base]
+    r1 = r[base]
+    J1 = np.empty((6, n1))
+    A = np.empty((6, n1))  # [J_fsem; -J_w1] (Eq. 19-22)
+    b = np.empty(6)  # [u - sum_i J_ci J_i^+ x_i,d'; w_o,d]
+    for k in range(n1):
+        col = cols[base, k]
+        for e in range(6):
+            J1[e, k] = Jf[base, e, col]
+        wx, wy, wz = J1[3, k], J1[4, k], J1[5, k]
+        dx, dy, dz = c[0] - r1[0], c[1] - r1[1], c[2] - r1[2]  # r_c1 = c - r_1
+        A[0, k] = -J1[0, k] + dy * wz - dz * wy + Jcom[0, col]
+        A[1, k] = -J1[1, k] + dz * wx - dx * wz + Jcom[1, col]
+        A[2, k] = -J1[2, k] + dx * wy - dy * wx + Jcom[2, col]
+        A[3, k], A[4, k], A[5, k] = -wx, -wy, -wz
+    for e in range(3):
+        b[e], b[3 + e] = u[e], w_d[e]
+    G = np.empty((6, 6))
     Ls = np.zeros((n_limbs, 6, 6))  # Cholesky factors of J_i J_i^T (+ lambda^2 I)
+    KT = np.empty((6, 3))  # (J_ci J_i^+)^T = (J_i J_i^T)^-1 J_i J_ci^T
     for i in range(n_limbs):
         if i == base or not embedded[i]:
             continue
         ni = ncols[i]
-        Ji = columns(Jf[i], cols[i], ni)
-        L = damping(gram(Ji))[1]
-        # J_ci J_i^+ = J_ci J_i^T (J_i J_i^T)^-1 = ((J_i J_i^T)^-1 J_i J_ci^T)^T (3 x 6)
-        JcJp = cholesky_solve(L, mm(Ji, columns(Jcom, cols[i], ni).T)).T
-        J_fsem += mm(JcJp, transport(r[base] - r[i], J1))
-        c_fsem -= mv(JcJp, twists[i])
-        Js[i, :, :ni] = Ji
-        Ls[i] = L
-    A = np.empty((6, n1))
-    A[:3] = J_fsem
-    A[3:] = -J1[3:]
-    b = np.empty(6)
-    b[:3] = c_fsem
-    b[3:] = w_d
-    q1 = pinv_apply(A, damping(gram(A))[1], b)  # Eq. (22)
+        for a in range(6):
+            for e in range(a + 1):
+                t = 0.0
+                for k in range(ni):
+                    t += Jf[i, a, cols[i, k]] * Jf[i, e, cols[i, k]]
+                G[a, e] = G[e, a] = t
+            for e in range(3):
+                t = 0.0
+                for k in range(ni):
+                    t += Jf[i, a, cols[i, k]] * Jcom[e, cols[i, k]]
+                KT[a, e] = t
+        damped_factor_into(G, Ls[i])
+        cholesky_solve_into(Ls[i], KT)
+        d = r1 - r[i]  # X_i1 (Eq. 11) moves J_1's twists from r_1 to r_i
+        for k in range(n1):
+            x0 = J1[0, k] + d[1] * J1[5, k] - d[2] * J1[4, k]
+            x1 = J1[1, k] + d[2] * J1[3, k] - d[0] * J1[5, k]
+            x2 = J1[2, k] + d[0] * J1[4, k] - d[1] * J1[3, k]
+            for e in range(3):  # J_fsem += J_ci J_i^+ X_i1 J_1 (Eq. 21)
+                A[e, k] += (
+                    KT[0, e] * x0
+                    + KT[1, e] * x1
+                    + KT[2, e] * x2
+                    + KT[3, e] * J1[3, k]
+                    + KT[4, e] * J1[4, k]
+                    + KT[5, e] * J1[5, k]
+                )
+        for e in range(3):  # u - J_ci J_i^+ x_i,d' (Eq. 23)
+            for a in range(6):
+                b[e] -= KT[a, e] * twists[i, a]
+    L1 = np.zeros((6, 6))
+    damped_factor_into(gram(A), L1)
+    y = b.reshape(6, 1)
+    cholesky_solve_into(L1, y)
+    q1 = mv(A.T, y[:, 0])  # Eq. (22)
     v = np.zeros(nv)
-    v[c1] = q1
-    J1q1 = mv(J1, q1).reshape(6, 1)
+    t1 = mv(J1, q1)  # J_1 q_1', the base limb's twist as the body sees it
+    for k in range(n1):
+        v[cols[base, k]] = q1[k]
+    x = np.empty((6, 1))
     for i in range(n_limbs):
         if i == base or not embedded[i]:
             continue
-        ni = ncols[i]
-        x_i = twists[i] + transport(r[base] - r[i], J1q1)[:, 0]
-        v[cols[i, :ni]] = pinv_apply(Js[i, :, :ni], Ls[i], x_i)  # Eq. (24)
-    v[:6] = mv(base_map(J1, r[base], r_o, R_o), q1)  # Eq. (16)
+        d = r1 - r[i]  # q_i' = J_i^+ (x_i,d' + X_i1 J_1 q_1') (Eq. 24)
+        x[0, 0] = twists[i, 0] + t1[0] + d[1] * t1[5] - d[2] * t1[4]
+        x[1, 0] = twists[i, 1] + t1[1] + d[2] * t1[3] - d[0] * t1[5]
+        x[2, 0] = twists[i, 2] + t1[2] + d[0] * t1[4] - d[1] * t1[3]
+        for a in range(3, 6):
+            x[a, 0] = twists[i, a] + t1[a]
+        cholesky_solve_into(Ls[i], x)
+        for k in range(ncols[i]):
+            col = cols[i, k]
+            v[col] = (
+                Jf[i, 0, col] * x[0, 0]
+                + Jf[i, 1, col] * x[1, 0]
+                + Jf[i, 2, col] * x[2, 0]
+                + Jf[i, 3, col] * x[3, 0]
+                + Jf[i, 4, col] * x[4, 0]
+                + Jf[i, 5, col] * x[5, 0]
+            )
+    # Eq. (16): the body twist that keeps the base limb's end still, in pinocchio's frame
+    d = r1 - r_o
+    lin = np.array(
+        [
+            -t1[0] - (d[1] * t1[5] - d[2] * t1[4]),
+            -t1[1] - (d[2] * t1[3] - d[0] * t1[5]),
+            -t1[2] - (d[0] * t1[4] - d[1] * t1[3]),
+        ]
+    )
+    for e in range(3):
+        v[e] = R_o[0, e] * lin[0] + R_o[1, e] * lin[1] + R_o[2, e] * lin[2]
+        v[3 + e] = -(R_o[0, e] * t1[3] + R_o[1, e] * t1[4] + R_o[2, e] * t1[5])
     return v
 
 

@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from wbqp.fast import mm, mv, quat_to_rotation, rotation_to_quat, skew
+from wbqp.fast import quat_to_rotation
 from wbqp.robot import REVOLUTE_JOINTS, FloatArray, IntArray
 
 
@@ -172,24 +172,32 @@ def integrate(joints: np.ndarray, q: np.ndarray, v: np.ndarray, dt: float) -> np
     by v dt (pinocchio's integrate)."""
     out = q.copy()
     iq, iv = joints[1, 1], joints[1, 2]
-    w, u = v[iv + 3 : iv + 6] * dt, v[iv : iv + 3] * dt  # body-frame rotation, translation
-    theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-    if theta2 < 1e-8:  # series of sin(t)/t, (1 - cos t)/t^2, (t - sin t)/t^3
-        a, b, c = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0
+    wx, wy, wz = v[iv + 3] * dt, v[iv + 4] * dt, v[iv + 5] * dt  # body-frame rotation [rad]
+    ux, uy, uz = v[iv] * dt, v[iv + 1] * dt, v[iv + 2] * dt  # and translation [m]
+    theta2 = wx * wx + wy * wy + wz * wz
+    if theta2 < 1e-8:  # series of (1 - cos t)/t^2, (t - sin t)/t^3, sin(t/2)/t
+        b, c, h = 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0, 0.5 - theta2 / 48.0
     else:
         theta = np.sqrt(theta2)
-        a = np.sin(theta) / theta
         b = (1.0 - np.cos(theta)) / theta2
         c = (theta - np.sin(theta)) / (theta2 * theta)
-    W = skew(w)
-    W2 = mm(W, W)
-    R_d = a * W + b * W2
-    p_d = u + b * mv(W, u) + c * mv(W2, u)
-    for i in range(3):
-        R_d[i, i] += 1.0
+        h = np.sin(0.5 * theta) / theta
+    # p_d = V(w) u = u + b w x u + c w x (w x u): the translation of exp6
+    ax, ay, az = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
+    bx, by, bz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
+    p_d = np.array([ux + b * ax + c * bx, uy + b * ay + c * by, uz + b * az + c * bz])
     R_b = quat_to_rotation(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6])
-    out[iq : iq + 3] = q[iq : iq + 3] + mv(R_b, p_d)
-    out[iq + 3 : iq + 7] = rotation_to_quat(mm(R_b, R_d))
+    for i in range(3):
+        out[iq + i] += R_b[i, 0] * p_d[0] + R_b[i, 1] * p_d[1] + R_b[i, 2] * p_d[2]
+    # quaternion of R_b exp3(w): q_b (x) (h w, cos(theta / 2)), normalised
+    x1, y1, z1, w1 = q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]
+    x2, y2, z2, w2 = h * wx, h * wy, h * wz, np.cos(0.5 * np.sqrt(theta2))
+    x = w1 * x2 + w2 * x1 + y1 * z2 - z1 * y2
+    y = w1 * y2 + w2 * y1 + z1 * x2 - x1 * z2
+    z = w1 * z2 + w2 * z1 + x1 * y2 - y1 * x2
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    out[iq + 3], out[iq + 4], out[iq + 5], out[iq + 6] = x / norm, y / norm, z / norm, w / norm
     for j in range(2, len(joints)):
         out[joints[j, 1]] += v[joints[j, 2]] * dt
     return out
