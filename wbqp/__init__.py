@@ -26,4 +26,4 @@ def _numba_cache_dir() -> str:
 
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
-    numba.config.CACHE_DIR = _numba_cache_dir()
+    numba.config.CACHE_DIR = _numba_cache_dir()  # type: ignore[attr-defined]
