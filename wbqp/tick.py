@@ -41,14 +41,6 @@ DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
 @njit(cache=True)
 def compiled_tick(
     q: np.ndarray,
-    oR: np.ndarray,
-    op: np.ndarray,
-    oa: np.ndarray,
-    positions: np.ndarray,
-    rotations: np.ndarray,
-    Jf: np.ndarray,
-    c: np.ndarray,
-    Jcom: np.ndarray,
     base: int,
     foot: int,
     embedded: np.ndarray,
@@ -66,6 +58,14 @@ def compiled_tick(
     p_prev: np.ndarray,
     c_ddot_prev: np.ndarray,
     eps: np.ndarray,
+    oR: np.ndarray,
+    op: np.ndarray,
+    oa: np.ndarray,
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    Jf: np.ndarray,
+    c: np.ndarray,
+    Jcom: np.ndarray,
     kp: float,
     kc: float,
     dt: float,
@@ -271,13 +271,28 @@ class CompiledTick(Tick):
             model.upperPositionLimit,
             *limits,
         )
-        self._tree_args: tuple[Any, ...] = ()
         self.v = np.zeros(model.nv)  # the kernel's outputs, valid until the next tick
         self.u = np.zeros(3)
         self.twists = np.zeros((len(LIMBS), 6))
         self.w_d = np.zeros(3)
         self.bounds = np.zeros((2, nj))
-        self._outputs: tuple[Any, ...] = (self.v, self.u, self.twists, self.w_d, self.bounds)
+        self._kin: Kinematics | None = None
+        self._static: tuple[Any, ...] = ()  # the arguments that stay the same objects
+
+    def _bind(self, kin: Kinematics) -> None:
+        """The static arguments of `compiled_tick`, for this `kin` (its arrays are updated in
+        place) and controller (its state too)."""
+        ctl, t = self.controller, kin.tree
+        if ctl.c_prev is None:
+            ctl.c_prev = kin.c.copy()
+        self._kin = kin
+        self._static = (
+            *(kin.oR, kin.op, kin.oa, kin.positions, kin.rotations, kin.Jf, kin.c, kin.Jcom),
+            *(ctl.kp, ctl.kc, ctl.dt, ctl.u_prev, ctl.c_prev),
+            *self._solver_args,
+            *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
+            *(self.v, self.u, self.twists, self.w_d, self.bounds),
+        )
 
     def __call__(
         self,
@@ -288,29 +303,10 @@ class CompiledTick(Tick):
         eps: FloatArray,
     ) -> tuple[FloatArray, Solution]:
         """`compiled_tick`, finished by the QP's cascade when the shortcut does not apply."""
-        ctl = self.controller
-        if ctl.c_prev is None:
-            ctl.c_prev = kin.c.copy()
-        if not self._tree_args:
-            t = kin.tree
-            self._tree_args = (
-                t.joints,
-                t.axes,
-                t.placements,
-                t.inertias,
-                t.frame_joints,
-                t.frame_placements,
-            )
+        if kin is not self._kin:
+            self._bind(kin)
         status, q_next = compiled_tick(
             kin.q,
-            kin.oR,
-            kin.op,
-            kin.oa,
-            kin.positions,
-            kin.rotations,
-            kin.Jf,
-            kin.c,
-            kin.Jcom,
             refs.base_index,
             refs.foot_index,
             refs.embedded_mask,
@@ -328,14 +324,7 @@ class CompiledTick(Tick):
             p_prev,
             c_ddot_prev,
             eps,
-            ctl.kp,
-            ctl.kc,
-            ctl.dt,
-            ctl.u_prev,
-            ctl.c_prev,
-            *self._solver_args,
-            *self._tree_args,
-            *self._outputs,
+            *self._static,
         )
         v, lb, ub = self.v, self.bounds[0], self.bounds[1]
         if status != CASCADE:
