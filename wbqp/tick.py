@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from numba.core import types
+from numba.experimental import structref
 
 from wbqp.contacts import ContactKeeper, advance
 from wbqp.control.posture import PostureController, posture_law
@@ -36,6 +38,58 @@ from wbqp.tasks import MAX_FEEDBACK, Command, build_command
 from wbqp.tree import tree_kinematics
 
 DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
+CONSTANTS = (
+    "oR",
+    "op",
+    "oa",
+    "positions",
+    "rotations",
+    "Jf",
+    "c",
+    "Jcom",
+    "kp",
+    "kc",
+    "dt",
+    "u_prev",
+    "c_prev",
+    "qp",
+    "shortcut",
+    "cols",
+    "ncols",
+    "posture_gain",
+    "q_nominal",
+    "q_min",
+    "q_max",
+    "v_max",
+    "position_limits",
+    "velocity_limits",
+    "braking",
+    "joints",
+    "axes",
+    "placements",
+    "inertias",
+    "frame_joints",
+    "frame_placements",
+    "v",
+    "u",
+    "twists",
+    "w_d",
+    "bounds",
+)
+
+
+@structref.register
+class TickConstantsType(types.StructRef):
+    def preprocess_fields(self, fields: Any) -> Any:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)  # type: ignore[no-untyped-call]
+
+
+class TickConstants(structref.StructRefProxy):
+    """What `compiled_tick` reads that stays the same objects through a run (the arrays are
+    updated in place): one argument instead of 36, a microsecond less per call."""
+
+
+structref.define_proxy(TickConstants, TickConstantsType, list(CONSTANTS))  # type: ignore[no-untyped-call]
 
 
 @njit(cache=True)
@@ -58,48 +112,88 @@ def compiled_tick(
     p_prev: np.ndarray,
     c_ddot_prev: np.ndarray,
     eps: np.ndarray,
-    oR: np.ndarray,
-    op: np.ndarray,
-    oa: np.ndarray,
-    positions: np.ndarray,
-    rotations: np.ndarray,
-    Jf: np.ndarray,
-    c: np.ndarray,
-    Jcom: np.ndarray,
-    kp: float,
-    kc: float,
-    dt: float,
-    u_prev: np.ndarray,
-    c_prev: np.ndarray,
-    qp: bool,
-    shortcut: bool,
-    cols: np.ndarray,
-    ncols: np.ndarray,
-    posture_gain: float,
-    q_nominal: np.ndarray,
-    q_min: np.ndarray,
-    q_max: np.ndarray,
-    v_max: np.ndarray,
-    position_limits: bool,
-    velocity_limits: bool,
-    braking: float,
-    joints: np.ndarray,
-    axes: np.ndarray,
-    placements: np.ndarray,
-    inertias: np.ndarray,
-    frame_joints: np.ndarray,
-    frame_placements: np.ndarray,
-    v: np.ndarray,
-    u: np.ndarray,
-    twists: np.ndarray,
-    w_d: np.ndarray,
-    bounds: np.ndarray,
+    k: Any,
 ) -> tuple[int, np.ndarray]:
     """The module docstring's steps, then the kinematics at q_next (`tree_kinematics`, into
     oR ... Jcom, which held those at q). Returns (status, q_next) and fills v, u (+ eps),
     twists, w_d and bounds (lb; ub); the controller's state u_prev, c_prev is updated in
     place. `foot` is the support foot other than the base limb (-1: none), q_min/q_max the
     full model's. On CASCADE the kinematics are left at q."""
+    (
+        oR,
+        op,
+        oa,
+        positions,
+        rotations,
+        Jf,
+        c,
+        Jcom,
+        kp,
+        kc,
+        dt,
+        u_prev,
+        c_prev,
+        qp,
+        shortcut,
+        cols,
+        ncols,
+        posture_gain,
+        q_nominal,
+        q_min,
+        q_max,
+        v_max,
+        position_limits,
+        velocity_limits,
+        braking,
+        joints,
+        axes,
+        placements,
+        inertias,
+        frame_joints,
+        frame_placements,
+        v,
+        u,
+        twists,
+        w_d,
+        bounds,
+    ) = (
+        k.oR,
+        k.op,
+        k.oa,
+        k.positions,
+        k.rotations,
+        k.Jf,
+        k.c,
+        k.Jcom,
+        k.kp,
+        k.kc,
+        k.dt,
+        k.u_prev,
+        k.c_prev,
+        k.qp,
+        k.shortcut,
+        k.cols,
+        k.ncols,
+        k.posture_gain,
+        k.q_nominal,
+        k.q_min,
+        k.q_max,
+        k.v_max,
+        k.position_limits,
+        k.velocity_limits,
+        k.braking,
+        k.joints,
+        k.axes,
+        k.placements,
+        k.inertias,
+        k.frame_joints,
+        k.frame_placements,
+        k.v,
+        k.u,
+        k.twists,
+        k.w_d,
+        k.bounds,
+    )
     R_o, r_o = oR[1], op[1]
     u[:] = posture_law(
         c_d, c_d_dot, p_d, c, p_prev, c_ddot_prev, GRAVITY / c[2], kp, kc, dt, u_prev, c_prev
@@ -277,7 +371,7 @@ class CompiledTick(Tick):
         self.w_d = np.zeros(3)
         self.bounds = np.zeros((2, nj))
         self._kin: Kinematics | None = None
-        self._static: tuple[Any, ...] = ()  # the arguments that stay the same objects
+        self._constants: TickConstants | None = None
 
     def _bind(self, kin: Kinematics) -> None:
         """The static arguments of `compiled_tick`, for this `kin` (its arrays are updated in
@@ -286,7 +380,7 @@ class CompiledTick(Tick):
         if ctl.c_prev is None:
             ctl.c_prev = kin.c.copy()
         self._kin = kin
-        self._static = (
+        self._constants = TickConstants(  # type: ignore[no-untyped-call]
             *(kin.oR, kin.op, kin.oa, kin.positions, kin.rotations, kin.Jf, kin.c, kin.Jcom),
             *(ctl.kp, ctl.kc, ctl.dt, ctl.u_prev, ctl.c_prev),
             *self._solver_args,
@@ -324,7 +418,7 @@ class CompiledTick(Tick):
             p_prev,
             c_ddot_prev,
             eps,
-            *self._static,
+            self._constants,
         )
         v, lb, ub = self.v, self.bounds[0], self.bounds[1]
         if status != CASCADE:
