@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from wbqp.fast import cholesky, cholesky_solve, log3, well_conditioned
+from wbqp.fast import cholesky, cholesky_solve, log3, log3_error, well_conditioned
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
 from wbqp.linalg import SIGMA_SAFE
@@ -47,6 +47,8 @@ def test_log3_matches_pinocchio_at_all_angles() -> None:
         assert np.allclose(pin.exp3(w), R, atol=1e-8), theta
         if theta < np.pi - 1e-3:
             assert np.allclose(w, ref, atol=1e-9)
+        B = pin.exp3(rng.normal(size=3))  # log3_error(A, B) = log3(A B^T)
+        assert np.allclose(pin.exp3(log3_error(R @ B, B)), R, atol=1e-8), theta
 
 
 def test_equality_solution_is_the_lexicographic_one(robot: Robot) -> None:

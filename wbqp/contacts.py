@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from wbqp.fast import log3, lu_solve, mm, mv, quat_to_rotation, rotation_to_quat
+from wbqp.fast import log3_error, lu_solve, mm, mv, quat_to_rotation, rotation_to_quat
 from wbqp.kinematics import Kinematics
 from wbqp.robot import FloatArray, Robot
 from wbqp.scenario import References
@@ -92,7 +92,7 @@ def advance(
         )
         error = np.empty(6)
         error[:3] = ref_p[foot] - (mv(R_C, p_f) + p_C)
-        error[3:] = log3(mm(ref_R[foot], mm(R_C, R_f).T))
+        error[3:] = log3_error(ref_R[foot], mm(R_C, R_f))
         n = ncols[foot]
         J = np.empty((6, n))
         for k in range(n):

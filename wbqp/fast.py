@@ -209,13 +209,10 @@ def skew(r: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def log3(R: np.ndarray) -> np.ndarray:
     """Rotation vector of R (the inverse of Rodrigues' formula)."""
-    cos = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
-    theta = np.arccos(cos)
+    theta = _angle(R[0, 0] + R[1, 1] + R[2, 2])
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if theta < 1e-5:
-        return 0.5 * (1.0 + theta * theta / 6.0) * w
     if np.pi - theta > 1e-5:
-        return theta / (2.0 * np.sin(theta)) * w
+        return _rotation_vector(theta, w)
     # near pi: from the diagonal of R = 2 a a^T - I
     a = np.sqrt(np.maximum(0.5 * (np.diag(R) + 1.0), 0.0))
     k = int(np.argmax(a))
@@ -225,6 +222,39 @@ def log3(R: np.ndarray) -> np.ndarray:
     if w[k] < 0.0:
         a = -a
     return theta * a
+
+
+@njit(cache=True)
+def log3_error(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """log3(A B^T): the rotation from B to A in the world frame, without forming A B^T
+    (but near pi)."""
+    w = np.empty(3)
+    for i in range(3):  # (A B^T)[j, k] - (A B^T)[k, j] for (j, k) = (2, 1), (0, 2), (1, 0)
+        j, k = (i + 2) % 3, (i + 1) % 3
+        w[i] = (A[j, 0] * B[k, 0] + A[j, 1] * B[k, 1] + A[j, 2] * B[k, 2]) - (
+            A[k, 0] * B[j, 0] + A[k, 1] * B[j, 1] + A[k, 2] * B[j, 2]
+        )
+    trace = 0.0
+    for i in range(3):
+        trace += A[i, 0] * B[i, 0] + A[i, 1] * B[i, 1] + A[i, 2] * B[i, 2]
+    theta = _angle(trace)
+    if np.pi - theta > 1e-5:
+        return _rotation_vector(theta, w)
+    return log3(mm(A, B.T))
+
+
+@njit(cache=True)
+def _angle(trace: float) -> float:
+    """The rotation angle [rad] of a rotation matrix of this trace."""
+    return float(np.arccos(min(max(0.5 * (trace - 1.0), -1.0), 1.0)))
+
+
+@njit(cache=True)
+def _rotation_vector(theta: float, w: np.ndarray) -> np.ndarray:
+    """theta a from w = R - R^T's axial vector (2 sin(theta) a), theta away from pi."""
+    if theta < 1e-5:
+        return 0.5 * (1.0 + theta * theta / 6.0) * w
+    return theta / (2.0 * np.sin(theta)) * w
 
 
 @njit(cache=True)
@@ -263,9 +293,9 @@ def command_twists(
         if gains[i] > 0.0:
             twists[i] = ref_twist[i]
             _add_saturated(twists, i, 0, ref_pos[i] - positions[i], gains[i], max_v)
-            _add_saturated(twists, i, 3, log3(mm(ref_rot[i], rotations[i].T)), gains[i], max_w)
+            _add_saturated(twists, i, 3, log3_error(ref_rot[i], rotations[i]), gains[i], max_w)
     w_d = body_w.copy().reshape(1, 3)
-    _add_saturated(w_d, 0, 0, log3(mm(body_rot, R_o.T)), body_gain, max_w)
+    _add_saturated(w_d, 0, 0, log3_error(body_rot, R_o), body_gain, max_w)
     return twists, w_d[0]
 
 
