@@ -200,8 +200,11 @@ def scaling(repeats: int) -> list[dict[str, Any]]:
             path = Path(folder) / f"{name}.yaml"
             path.write_text(SCALING_TASK.format(robot=name))
             task, robot = load_task(path)
-            qp, _ = time_wbqp(task, robot, "qp", repeats)
-            fsem, _ = time_wbqp(task, robot, "fsem", repeats)
+            runs: dict[str, list[dict[str, float]]] = {"qp": [], "fsem": []}
+            for _ in range(repeats):  # interleaved, as in `bench`
+                for solver, results in runs.items():
+                    results.append(time_wbqp(task, robot, solver, 1)[0])
+            qp, fsem = best(runs["qp"]), best(runs["fsem"])
             rows.append({"robot": name, "nv": robot.model.nv, "qp": qp, "fsem": fsem})
     return rows
 
@@ -230,30 +233,35 @@ def bench(
     quick: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
+    """Every stack and the scaling sweep. The repeats are interleaved (qp, fsem, placo and
+    floor once each, then again), so a slow spell of the machine hits every solver alike."""
     tasks_dir = tasks_dir or _tasks_dir()
     repeats = 1 if quick else 3
+    say = progress or (lambda _: None)
     out: dict[str, Any] = {"stacks": {}, "scaling": [], "problems": {}}
     for stack in stacks(tasks_dir):
         task, robot = load_task(stack.task)
-        row: dict[str, dict[str, float]] = {}
-        say = progress or (lambda _: None)
-        say(f"{stack.name}: qp")
-        row["qp"], problems = time_wbqp(task, robot, "qp", repeats)
-        _note(out, stack.name, "qp", problems)
+        runs: dict[str, list[dict[str, float]]] = {"qp": [], "fsem": [], "placo": [], "floor": []}
+        for r in range(repeats):
+            for solver in ("qp", "fsem", "placo"):
+                say(f"{stack.name}: {solver} ({r + 1}/{repeats})")
+                timed, problems = (
+                    time_placo(task, robot, 1)
+                    if solver == "placo"
+                    else time_wbqp(task, robot, solver, 1)
+                )
+                runs[solver].append(timed)
+                _note(out, stack.name, solver, problems)
+            runs["floor"].append(time_floor(robot, robot.q_nominal, 2000 if not quick else 300))
+        row = {solver: best(results) for solver, results in runs.items()}
         for backend in available_backends():
             say(f"{stack.name}: qp cascade on {backend}")
             row[f"qp-cascade[{backend}]"], problems = time_wbqp(
                 task, robot, "qp", 1, backend=backend, unconstrained_first=False
             )
             _note(out, stack.name, f"qp-cascade[{backend}]", problems)
-        say(f"{stack.name}: fsem")
-        row["fsem"], problems = time_wbqp(task, robot, "fsem", repeats)
-        _note(out, stack.name, "fsem", problems)
-        say(f"{stack.name}: placo")
-        row["placo"], problems = time_placo(task, robot, repeats)
-        _note(out, stack.name, "placo", problems)
-        row["floor"] = time_floor(robot, robot.q_nominal, 2000 if not quick else 300)
         out["stacks"][stack.name] = row
+    say("scaling sweep")
     out["scaling"] = scaling(repeats)
     out["planning"] = time_planning(load_task(tasks_dir / "walk.yaml")[1])
     out["machine"] = {
