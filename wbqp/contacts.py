@@ -96,7 +96,8 @@ def advance(
         n = ncols[foot]
         J = np.empty((6, n))
         for k in range(n):
-            J[:, k] = Jf[foot, :, cols[foot, k]]
+            for e in range(6):
+                J[e, k] = Jf[foot, e, cols[foot, k]]
         step = lu_solve(J, error)
         for k in range(n):
             i = cols[foot, k] + 1  # revolute joints: q index = v index + 1 (the quaternion)

@@ -154,6 +154,8 @@ def run(
         rec.eps[k] = eps
         start = time.perf_counter()
         q_next, sol = tick(kin, refs, p, c_ddot, eps)
+        rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
+        elapsed = 0.0
         if not sol.ok:
             rec.failures += 1
             rec.failure = rec.failure or f"tick {k}: {sol.message}"
@@ -163,8 +165,6 @@ def run(
         rec.cascade_ticks += sol.cascade
         for joint in sol.active:
             rec.active_limits[joint] = rec.active_limits.get(joint, 0) + 1
-        rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
-        elapsed = 0.0
         if not np.all(np.isfinite(q_next)):
             rec.aborted = True
             break
