@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from wbqp.fast import cholesky, cholesky_solve, log3, log3_error, well_conditioned
+from wbqp.fast import cholesky_into, cholesky_solve, log3, log3_error, well_conditioned
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
 from wbqp.linalg import SIGMA_SAFE
@@ -24,7 +24,8 @@ def test_cholesky_solve_and_the_conditioning_test() -> None:
     for n in (3, 6, 26):
         A = rng.normal(size=(n, n + 2))
         G = A @ A.T
-        L, ok = cholesky(G)
+        L = np.zeros((n, n))
+        ok = cholesky_into(G, 0.0, L)
         assert ok and np.allclose(L @ L.T, G)
         B = rng.normal(size=(n, 3))
         assert np.allclose(cholesky_solve(L, B), np.linalg.solve(G, B))
@@ -34,8 +35,7 @@ def test_cholesky_solve_and_the_conditioning_test() -> None:
             J = U @ np.diag(s) @ Vt
             _, safe = well_conditioned(J @ J.T)
             assert safe == (s_min >= SIGMA_SAFE)
-    _, ok = cholesky(np.diag([1.0, -1.0]))
-    assert not ok
+    assert not cholesky_into(np.diag([1.0, -1.0]), 0.0, np.zeros((2, 2)))
 
 
 def test_log3_matches_pinocchio_at_all_angles() -> None:

@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wbqp.fast import damped_pinv
+from wbqp.fast import cholesky_solve, damped_factor_into, gram
 from wbqp.kinematics import Kinematics, skew
 from wbqp.linalg import SIGMA_SAFE
 from wbqp.robot import HANDS, LIMBS, Robot
@@ -133,6 +133,13 @@ def test_fsem_meets_every_commanded_velocity_exactly(robot: Robot, support: str,
         assert np.abs(kin.frame_jacobian(limb) @ v - x_d).max() < 1e-9, limb
     for limb in still:
         assert np.all(v[robot.limbs[limb].idx_v] == 0.0)
+
+
+def damped_pinv(J: np.ndarray) -> np.ndarray:
+    """J^T (J J^T + lambda^2 I)^-1 with the kernels' damping rule (wbqp.fast)."""
+    L = np.zeros((J.shape[0], J.shape[0]))
+    damped_factor_into(gram(J), L)
+    return np.asarray(cholesky_solve(L, J).T)
 
 
 def test_damped_pinv_is_exact_away_from_singularities_and_bounded_near_them() -> None:

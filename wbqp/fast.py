@@ -44,13 +44,6 @@ def cholesky_into(G: np.ndarray, shift: float, L: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
-def cholesky(G: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Lower-triangular L with L L^T = G, and whether G was positive definite."""
-    L = np.zeros(G.shape)
-    return L, cholesky_into(G, 0.0, L)
-
-
 @njit(cache=True, fastmath=FAST)
 def cholesky_solve_into(L: np.ndarray, X: np.ndarray) -> None:
     """X <- (L L^T)^-1 X in place, X of shape (n, k)."""
@@ -95,20 +88,6 @@ def damped_factor_into(G: np.ndarray, L: np.ndarray) -> float:
     lam2 = singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0)))
     cholesky_into(G, lam2, L)
     return lam2
-
-
-@njit(cache=True)
-def damping(G: np.ndarray) -> tuple[float, np.ndarray]:
-    """lambda^2 for the Gram matrix G = J J^T and the Cholesky factor of G + lambda^2 I."""
-    L = np.zeros(G.shape)
-    return damped_factor_into(G, L), L
-
-
-@njit(cache=True)
-def damped_pinv(J: np.ndarray) -> np.ndarray:
-    """J^T (J J^T + lambda^2 I)^-1 (module docstring), J of shape (m, n), m <= n."""
-    _, L = damping(gram(J))
-    return cholesky_solve(L, J.copy()).T.copy()
 
 
 # Products written out: numba's `@` calls BLAS, whose overhead is several times the
