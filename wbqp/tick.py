@@ -115,95 +115,32 @@ def compiled_tick(
     k: Any,
 ) -> tuple[int, np.ndarray]:
     """The module docstring's steps, then the kinematics at q_next (`tree_kinematics`, into
-    oR ... Jcom, which held those at q). Returns (status, q_next) and fills v, u (+ eps),
-    twists, w_d and bounds (lb; ub); the controller's state u_prev, c_prev is updated in
-    place. `foot` is the support foot other than the base limb (-1: none), q_min/q_max the
-    full model's. On CASCADE the kinematics are left at q."""
-    (
-        oR,
-        op,
-        oa,
-        positions,
-        rotations,
-        Jf,
-        c,
-        Jcom,
-        kp,
-        kc,
-        dt,
-        u_prev,
-        c_prev,
-        qp,
-        shortcut,
-        cols,
-        ncols,
-        posture_gain,
-        q_nominal,
-        q_min,
-        q_max,
-        v_max,
-        position_limits,
-        velocity_limits,
-        braking,
-        joints,
-        axes,
-        placements,
-        inertias,
-        frame_joints,
-        frame_placements,
-        v,
-        u,
-        twists,
-        w_d,
-        bounds,
-    ) = (
-        k.oR,
-        k.op,
-        k.oa,
-        k.positions,
-        k.rotations,
-        k.Jf,
+    k.oR ... k.Jcom, which held those at q). `k` is a `TickConstants` (CONSTANTS). Returns
+    (status, q_next) and fills k.v, k.u (u + eps), k.twists, k.w_d and k.bounds (lb; ub);
+    the controller's state k.u_prev, k.c_prev is updated in place. `foot` is the support
+    foot other than the base limb (-1: none), k.q_min/k.q_max the full model's. On CASCADE
+    the kinematics are left at q."""
+    R_o, r_o = k.oR[1], k.op[1]
+    k.u[:] = posture_law(
+        c_d,
+        c_d_dot,
+        p_d,
         k.c,
-        k.Jcom,
+        p_prev,
+        c_ddot_prev,
+        GRAVITY / k.c[2],
         k.kp,
         k.kc,
         k.dt,
         k.u_prev,
         k.c_prev,
-        k.qp,
-        k.shortcut,
-        k.cols,
-        k.ncols,
-        k.posture_gain,
-        k.q_nominal,
-        k.q_min,
-        k.q_max,
-        k.v_max,
-        k.position_limits,
-        k.velocity_limits,
-        k.braking,
-        k.joints,
-        k.axes,
-        k.placements,
-        k.inertias,
-        k.frame_joints,
-        k.frame_placements,
-        k.v,
-        k.u,
-        k.twists,
-        k.w_d,
-        k.bounds,
     )
-    R_o, r_o = oR[1], op[1]
-    u[:] = posture_law(
-        c_d, c_d_dot, p_d, c, p_prev, c_ddot_prev, GRAVITY / c[2], kp, kc, dt, u_prev, c_prev
-    )
-    u_prev[:] = u
-    c_prev[:] = c
-    u[:2] += eps  # Eq. (27): the CoM moves at u + eps
-    twists[:], w_d[:] = command_twists(
-        positions,
-        rotations,
+    k.u_prev[:] = k.u
+    k.c_prev[:] = k.c
+    k.u[:2] += eps  # Eq. (27): the CoM moves at u + eps
+    k.twists[:], k.w_d[:] = command_twists(
+        k.positions,
+        k.rotations,
         ref_pos,
         ref_rot,
         ref_twist,
@@ -215,76 +152,95 @@ def compiled_tick(
         MAX_FEEDBACK[0],
         MAX_FEEDBACK[1],
     )
-    if qp:
-        bounds[0], bounds[1] = joint_bounds(
-            q[7:], dt, q_min[7:], q_max[7:], v_max, position_limits, velocity_limits, braking
+    if k.qp:
+        k.bounds[0], k.bounds[1] = joint_bounds(
+            q[7:],
+            k.dt,
+            k.q_min[7:],
+            k.q_max[7:],
+            k.v_max,
+            k.position_limits,
+            k.velocity_limits,
+            k.braking,
         )
-        if not shortcut:
+        if not k.shortcut:
             return CASCADE, q
-        x_posture = posture_gain * (q_nominal - q[7:])
-        _, v[:], status = qp_equality_solution(
-            Jf,
-            Jcom,
-            positions,
+        x_posture = k.posture_gain * (k.q_nominal - q[7:])
+        _, k.v[:], status = qp_equality_solution(
+            k.Jf,
+            k.Jcom,
+            k.positions,
             r_o,
             R_o,
-            cols,
-            ncols,
+            k.cols,
+            k.ncols,
             base,
             embedded,
-            twists,
+            k.twists,
             still,
-            u,
-            w_d,
+            k.u,
+            k.w_d,
             x_posture,
-            bounds[0],
-            bounds[1],
+            k.bounds[0],
+            k.bounds[1],
         )
         if status != 2:
             return CASCADE, q
     else:
-        v[:] = fsem_rates(
-            Jf, Jcom, positions, r_o, R_o, c, cols, ncols, base, embedded, twists, u, w_d
+        k.v[:] = fsem_rates(
+            k.Jf,
+            k.Jcom,
+            k.positions,
+            r_o,
+            R_o,
+            k.c,
+            k.cols,
+            k.ncols,
+            base,
+            embedded,
+            k.twists,
+            k.u,
+            k.w_d,
         )
     result = DONE
-    if not np.all(np.isfinite(v)):
+    if not np.all(np.isfinite(k.v)):
         result = NON_FINITE
-        v[:] = 0.0  # the robot holds still for this tick
+        k.v[:] = 0.0  # the robot holds still for this tick
     q_next = advance(
-        joints,
-        axes,
-        placements,
-        frame_joints,
-        frame_placements,
+        k.joints,
+        k.axes,
+        k.placements,
+        k.frame_joints,
+        k.frame_placements,
         q,
-        v,
-        dt,
+        k.v,
+        k.dt,
         base,
         foot,
         ref_rot,
         ref_pos,
-        Jf,
-        cols,
-        ncols,
-        q_min,
-        q_max,
+        k.Jf,
+        k.cols,
+        k.ncols,
+        k.q_min,
+        k.q_max,
     )
     tree_kinematics(
-        joints,
-        axes,
-        placements,
-        inertias,
-        frame_joints,
-        frame_placements,
+        k.joints,
+        k.axes,
+        k.placements,
+        k.inertias,
+        k.frame_joints,
+        k.frame_placements,
         q_next,
-        oR,
-        op,
-        oa,
-        positions,
-        rotations,
-        Jf,
-        c,
-        Jcom,
+        k.oR,
+        k.op,
+        k.oa,
+        k.positions,
+        k.rotations,
+        k.Jf,
+        k.c,
+        k.Jcom,
     )
     return result, q_next
 
