@@ -31,6 +31,7 @@ from wbqp.solvers import Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile
+from wbqp.tasks import build_command
 from wbqp.tick import make_tick
 from wbqp.zmp import ZmpMeter
 
@@ -187,7 +188,12 @@ def _warm_up(
     contacts: ContactKeeper,
 ) -> None:
     """One untimed tick on the initial state, with a controller of its own, so compiling (or
-    loading) the numba kernels does not land in the first timed tick (0.2 s from the cache)."""
+    loading) the numba kernels does not land in the first timed tick (0.2 s from the cache);
+    for the QP also its Python path (a tick near a singularity would otherwise pay 10 ms)."""
     controller = PostureController(task.controller.kp, task.controller.kc, task.dt)
+    refs = scenario.at(0, kin)
+    if isinstance(solver, QpSolver):
+        lb, ub = solver.limits.bounds(kin.q, task.dt)
+        solver.resolve(kin, build_command(refs, kin, np.zeros(3)), lb, ub)
     tick = make_tick(robot, solver, controller, contacts, task.dt)
-    tick(kin, scenario.at(0, kin), kin.c[:2].copy(), np.zeros(3), np.zeros(2))
+    tick(kin, refs, kin.c[:2].copy(), np.zeros(3), np.zeros(2))
