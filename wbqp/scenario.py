@@ -18,9 +18,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cache
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numba.core import types
+from numba.experimental import structref
 
 from wbqp.kinematics import Kinematics
 from wbqp.planning.footsteps import walk_duration
@@ -56,6 +59,37 @@ def role_masks(roles: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     return embedded, np.array([r == "still" for r in roles])
 
 
+PACKED = {  # References' per-tick arrays as wbqp.tick.compiled_tick reads them
+    "indices": ((2,), np.int64),  # base_index, foot_index
+    "embedded_mask": ((4,), np.bool_),
+    "still_mask": ((4,), np.bool_),
+    "ref_pos": ((4, 3), np.float64),
+    "ref_rot": ((4, 3, 3), np.float64),
+    "ref_twist": ((4, 6), np.float64),
+    "gains": ((4,), np.float64),
+    "body_rotation": ((3, 3), np.float64),
+    "body_angular_velocity": ((3,), np.float64),
+    "body_gain": ((1,), np.float64),
+    "com": ((3,), np.float64),
+    "com_velocity": ((3,), np.float64),
+    "zmp": ((2,), np.float64),
+}
+
+
+@structref.register
+class PackedReferencesType(types.StructRef):
+    def preprocess_fields(self, fields: Any) -> Any:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)  # type: ignore[no-untyped-call]
+
+
+class PackedReferences(structref.StructRefProxy):
+    """The PACKED arrays in buffers that stay the same objects from tick to tick (one
+    argument of the compiled tick instead of thirteen, and warm in the caches)."""
+
+
+structref.define_proxy(PackedReferences, PackedReferencesType, list(PACKED))  # type: ignore[no-untyped-call]
+
+
 @dataclass
 class References:
     """What the task file asks for at one tick."""
@@ -85,6 +119,7 @@ class References:
     ref_pos: FloatArray = field(default_factory=lambda: np.zeros((4, 3)))
     ref_rot: FloatArray = field(default_factory=lambda: np.tile(np.eye(3), (4, 1, 1)))
     ref_twist: FloatArray = field(default_factory=lambda: np.zeros((4, 6)))
+    packed: PackedReferences | None = None  # the same, as the compiled tick reads them
 
     def fill_arrays(self, task_gain: float, dt: float) -> None:
         roles = []
@@ -238,6 +273,10 @@ class Scenario:
         self.held: dict[LimbName, pin.SE3] = {}  # support feet: where their support began
         self.last_held: dict[LimbName, pin.SE3] = {}  # each foot's last support placement
         self.walks: list[WalkPlan] = []
+        self._buffers: dict[str, np.ndarray] = {
+            name: np.zeros(shape, dtype) for name, (shape, dtype) in PACKED.items()
+        }
+        self.packed = PackedReferences(*self._buffers.values())  # type: ignore[no-untyped-call]
 
     def phase_at(self, tick: int) -> int:
         """Index of the phase running at `tick` (the last phase holds at the final tick)."""
@@ -265,7 +304,18 @@ class Scenario:
             refs = plan.at(index, t, self.dt, self.last_held)
         self._hold_supports(refs, kin)
         refs.fill_arrays(self.task.controller.task_gain, self.dt)
+        self._pack(refs)
         return refs
+
+    def _pack(self, refs: References) -> None:
+        """Copy the tick's arrays into the packed buffers (refs.packed)."""
+        buffers = self._buffers
+        buffers["indices"][:] = refs.base_index, refs.foot_index
+        buffers["body_gain"][0] = refs.body_gain
+        for name in PACKED:
+            if name not in ("indices", "body_gain"):
+                buffers[name][:] = getattr(refs, name)
+        refs.packed = self.packed
 
     def _hold_supports(self, refs: References, kin: Kinematics) -> None:
         """Support feet are held where their support began; a lifted foot is let go."""

@@ -95,36 +95,25 @@ structref.define_proxy(TickConstants, TickConstantsType, list(CONSTANTS))  # typ
 @njit(cache=True)
 def compiled_tick(
     q: np.ndarray,
-    base: int,
-    foot: int,
-    embedded: np.ndarray,
-    still: np.ndarray,
-    ref_pos: np.ndarray,
-    ref_rot: np.ndarray,
-    ref_twist: np.ndarray,
-    gains: np.ndarray,
-    body_rot: np.ndarray,
-    body_w: np.ndarray,
-    body_gain: float,
-    c_d: np.ndarray,
-    c_d_dot: np.ndarray,
-    p_d: np.ndarray,
+    r: Any,
     p_prev: np.ndarray,
     c_ddot_prev: np.ndarray,
     eps: np.ndarray,
     k: Any,
 ) -> tuple[int, np.ndarray]:
     """The module docstring's steps, then the kinematics at q_next (`tree_kinematics`, into
-    k.oR ... k.Jcom, which held those at q). `k` is a `TickConstants` (CONSTANTS). Returns
+    k.oR ... k.Jcom, which held those at q). `r` is the tick's references
+    (`wbqp.scenario.PackedReferences`), `k` a `TickConstants` (CONSTANTS). Returns
     (status, q_next) and fills k.v, k.u (u + eps), k.twists, k.w_d and k.bounds (lb; ub);
-    the controller's state k.u_prev, k.c_prev is updated in place. `foot` is the support
-    foot other than the base limb (-1: none), k.q_min/k.q_max the full model's. On CASCADE
+    the controller's state k.u_prev, k.c_prev is updated in place. r.indices holds the base
+    limb and the other support foot (-1: none), k.q_min/k.q_max the full model's. On CASCADE
     the kinematics are left at q."""
     R_o, r_o = k.oR[1], k.op[1]
+    base, foot = r.indices[0], r.indices[1]
     k.u[:] = posture_law(
-        c_d,
-        c_d_dot,
-        p_d,
+        r.com,
+        r.com_velocity,
+        r.zmp,
         k.c,
         p_prev,
         c_ddot_prev,
@@ -141,14 +130,14 @@ def compiled_tick(
     k.twists[:], k.w_d[:] = command_twists(
         k.positions,
         k.rotations,
-        ref_pos,
-        ref_rot,
-        ref_twist,
-        gains,
+        r.ref_pos,
+        r.ref_rot,
+        r.ref_twist,
+        r.gains,
         R_o,
-        body_rot,
-        body_w,
-        body_gain,
+        r.body_rotation,
+        r.body_angular_velocity,
+        r.body_gain[0],
         MAX_FEEDBACK[0],
         MAX_FEEDBACK[1],
     )
@@ -175,9 +164,9 @@ def compiled_tick(
             k.cols,
             k.ncols,
             base,
-            embedded,
+            r.embedded_mask,
             k.twists,
-            still,
+            r.still_mask,
             k.u,
             k.w_d,
             x_posture,
@@ -197,7 +186,7 @@ def compiled_tick(
             k.cols,
             k.ncols,
             base,
-            embedded,
+            r.embedded_mask,
             k.twists,
             k.u,
             k.w_d,
@@ -217,8 +206,8 @@ def compiled_tick(
         k.dt,
         base,
         foot,
-        ref_rot,
-        ref_pos,
+        r.ref_rot,
+        r.ref_pos,
         k.Jf,
         k.cols,
         k.ncols,
@@ -356,25 +345,7 @@ class CompiledTick(Tick):
         if kin is not self._kin:
             self._bind(kin)
         status, q_next = compiled_tick(
-            kin.q,
-            refs.base_index,
-            refs.foot_index,
-            refs.embedded_mask,
-            refs.still_mask,
-            refs.ref_pos,
-            refs.ref_rot,
-            refs.ref_twist,
-            refs.gains,
-            refs.body_rotation,
-            refs.body_angular_velocity,
-            refs.body_gain,
-            refs.com,
-            refs.com_velocity,
-            refs.zmp,
-            p_prev,
-            c_ddot_prev,
-            eps,
-            self._constants,
+            kin.q, refs.packed, p_prev, c_ddot_prev, eps, self._constants
         )
         v, lb, ub = self.v, self.bounds[0], self.bounds[1]
         if status != CASCADE:
