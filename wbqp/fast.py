@@ -12,12 +12,25 @@ factorisation of J J^T - SIGMA_SAFE^2 I; only when that fails is s_min computed.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
+from numba.core import types
 
 from wbqp.linalg import SIGMA_SAFE, singular_damping
 
 SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
+
+
+class Record(types.StructRef):
+    """A numba structref type whose fields take their values' types (not literal ones): the
+    base of the records the compiled tick reads (wbqp.tick, wbqp.scenario)."""
+
+    def preprocess_fields(self, fields: Any) -> Any:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)  # type: ignore[no-untyped-call]
+
+
 FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/inf assumptions)
 
 

@@ -18,13 +18,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cache
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from numba.core import types
 from numba.experimental import structref
 
+from wbqp.fast import Record
 from wbqp.kinematics import Kinematics
 from wbqp.planning.footsteps import walk_duration
 from wbqp.planning.walk import WalkPlan
@@ -77,9 +76,8 @@ PACKED = {  # References' per-tick arrays as wbqp.tick.compiled_tick reads them
 
 
 @structref.register
-class PackedReferencesType(types.StructRef):
-    def preprocess_fields(self, fields: Any) -> Any:
-        return tuple((name, types.unliteral(typ)) for name, typ in fields)  # type: ignore[no-untyped-call]
+class PackedReferencesType(Record):
+    pass
 
 
 class PackedReferences(structref.StructRefProxy):

@@ -21,12 +21,11 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from numba.core import types
 from numba.experimental import structref
 
 from wbqp.contacts import ContactKeeper, advance
 from wbqp.control.posture import PostureController, posture_law
-from wbqp.fast import command_twists, fsem_rates, qp_equality_solution
+from wbqp.fast import Record, command_twists, fsem_rates, qp_equality_solution
 from wbqp.kinematics import Kinematics
 from wbqp.limits import joint_bounds
 from wbqp.robot import LIMBS, FloatArray, Robot
@@ -79,9 +78,8 @@ CONSTANTS = (
 
 
 @structref.register
-class TickConstantsType(types.StructRef):
-    def preprocess_fields(self, fields: Any) -> Any:
-        return tuple((name, types.unliteral(typ)) for name, typ in fields)  # type: ignore[no-untyped-call]
+class TickConstantsType(Record):
+    pass
 
 
 class TickConstants(structref.StructRefProxy):
