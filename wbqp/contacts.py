@@ -102,6 +102,8 @@ def advance(
         for k in range(n):
             i = cols[foot, k] + 1  # revolute joints: q index = v index + 1 (the quaternion)
             out[i] = min(max(out[i] + step[k], q_min[i]), q_max[i])
-    out[:3] = mv(R_C, out[:3]) + p_C
+    x, y, z = out[0], out[1], out[2]
+    for i in range(3):
+        out[i] = R_C[i, 0] * x + R_C[i, 1] * y + R_C[i, 2] * z + p_C[i]
     out[3:7] = rotation_to_quat(mm(R_C, R_b))
     return out

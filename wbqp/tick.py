@@ -345,19 +345,22 @@ class CompiledTick(Tick):
         status, q_next = compiled_tick(
             kin.q, refs.packed, p_prev, c_ddot_prev, eps, self._constants
         )
-        v, lb, ub = self.v, self.bounds[0], self.bounds[1]
-        if status != CASCADE:
+        if status == DONE and self.qp is None:  # FSEM's tick, the common case, first
             kin.q = q_next  # the kernel left the rest of kin there
+            return q_next, Solution(self.v)
         if status == NON_FINITE:
-            return q_next, Solution(v, ok=False, message="non-finite rates")
-        if self.qp is None:
-            return q_next, Solution(v)
+            kin.q = q_next
+            return q_next, Solution(self.v, ok=False, message="non-finite rates")
+        qp = self.qp
+        assert qp is not None  # FSEM's tick is DONE or NON_FINITE
+        lb, ub = self.bounds
         if status == CASCADE:
             cmd = Command(
                 refs.base_index, refs.roles, self.twists.copy(), self.u.copy(), self.w_d.copy()
             )
-            return self.advance(kin, refs, self.qp.resolve(kin, cmd, lb, ub))
-        return q_next, Solution(v, active=self.qp.limits.active(v[6:], lb, ub))
+            return self.advance(kin, refs, qp.resolve(kin, cmd, lb, ub))
+        kin.q = q_next
+        return q_next, Solution(self.v, active=qp.limits.active(self.v[6:], lb, ub))
 
 
 def make_tick(
