@@ -38,42 +38,17 @@ from wbqp.tree import tree_kinematics
 
 DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
 CONSTANTS = (
-    "oR",
-    "op",
-    "oa",
-    "positions",
-    "rotations",
-    "Jf",
-    "c",
-    "Jcom",
-    "kp",
-    "kc",
-    "dt",
-    "u_prev",
-    "c_prev",
-    "qp",
-    "shortcut",
-    "cols",
-    "ncols",
-    "posture_gain",
-    "q_nominal",
-    "q_min",
-    "q_max",
-    "v_max",
-    "position_limits",
-    "velocity_limits",
-    "braking",
-    "joints",
-    "axes",
-    "placements",
-    "inertias",
-    "frame_joints",
-    "frame_placements",
-    "v",
-    "u",
-    "twists",
-    "w_d",
-    "bounds",
+    # the kinematics (wbqp.kinematics.Kinematics' arrays, updated in place)
+    *("oR", "op", "oa", "positions", "rotations", "Jf", "c", "Jcom"),
+    # the posture controller: gains, period, state u_{k-1}, c_{k-1}
+    *("kp", "kc", "dt", "u_prev", "c_prev"),
+    # the resolution: which one, the limbs' columns, posture and joint limits (full model)
+    *("qp", "shortcut", "cols", "ncols", "posture_gain", "q_nominal", "q_min", "q_max"),
+    *("v_max", "position_limits", "velocity_limits", "braking"),
+    # the tree (wbqp.tree.Tree)
+    *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
+    # the outputs
+    *("v", "u", "twists", "w_d", "bounds"),
 )
 
 
