@@ -5,14 +5,25 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from wbqp.fast import cholesky_into, cholesky_solve, log3, log3_error, well_conditioned
+from wbqp.fast import (
+    INSIDE,
+    cholesky_into,
+    cholesky_solve,
+    damped_hierarchy,
+    log3,
+    log3_error,
+    qp_equality_solution,
+    qp_stack,
+    well_conditioned,
+)
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
 from wbqp.linalg import SIGMA_SAFE
 from wbqp.robot import Robot
+from wbqp.run import run
 from wbqp.scenario import Scenario
-from wbqp.solvers.qp import QpSolver, lexicographic_lstsq
-from wbqp.stack import StackBuilder
+from wbqp.solvers.qp import QpSolver, lexicographic_lstsq, unmet_tasks
+from wbqp.stack import Level, StackBuilder
 from wbqp.taskfile import load_task
 from wbqp.tasks import build_command
 
@@ -65,15 +76,63 @@ def test_equality_solution_is_the_lexicographic_one(robot: Robot) -> None:
         cmd = build_command(refs, kin, rng.normal(0, 0.05, 3))
         x_post = rng.normal(0, 0.1, robot.model.nv - 6)
         inf = np.full(len(x_post), np.inf)
-        x, v, status = QpSolver(robot).equality_solution(kin, cmd, x_post, -inf, inf)
-        assert status == 2
+        v, status, residuals = QpSolver(robot).resolution(kin, cmd, x_post, -inf, inf)
+        assert status == INSIDE and residuals.max() < 1e-9  # every task met
         stack = StackBuilder(kin, 1.0)
         levels = stack.build(cmd)
         levels[-1].b[:] = x_post
         x_ref, damping = lexicographic_lstsq(levels, stack.n)
         assert damping == [0.0] * len(levels)
-        assert np.allclose(x, x_ref, atol=1e-9)
         assert np.allclose(v, stack.velocity(x_ref), atol=1e-9)
+
+
+def test_damped_hierarchy_is_the_lexicographic_one_near_singularities() -> None:
+    """Talos stretching its arms to full reach: where the stack's smallest singular value is
+    under SIGMA_SAFE the one projection declines, and the compiled damped hierarchy equals
+    `lexicographic_lstsq` (damping included); the task residuals are the Python path's."""
+    task, robot = load_task(TASKS / "stretch_arms.yaml")
+    rec = run(task, robot, "qp")
+    kin, scenario = Kinematics(robot), Scenario(task, robot)
+    solver, declined = QpSolver(robot), 0
+    for k in range(len(rec.q) - 1):
+        kin.update(rec.q[k])
+        refs = scenario.at(k, kin)
+        if not 300 <= k < 420:
+            continue
+        cmd = build_command(refs, kin, np.zeros(3))
+        x_post = solver.q_nominal - kin.q[7:]
+        A, b, _, _, index = qp_stack(
+            kin.Jf, kin.Jcom, kin.positions, kin.r_o, kin.R_o, robot.limb_cols, robot.limb_ncols,
+            cmd.base_index, cmd.role_codes, cmd.twists, cmd.com_velocity, cmd.body_angular_velocity,
+        )  # fmt: skip
+        stack = StackBuilder(kin, 1.0)
+        levels = stack.build(cmd)
+        levels[-1].b[:] = x_post
+        x_ref, _ = lexicographic_lstsq(levels, stack.n)
+        declined += not qp_equality_solution(A, b, x_post)[1]
+        assert np.allclose(damped_hierarchy(A, b, index[:4], x_post), x_ref, atol=1e-9)
+        inf = np.full(len(x_post), np.inf)
+        v, _, residuals = solver.resolution(kin, cmd, x_post, -inf, inf)
+        assert np.allclose(v, stack.velocity(x_ref), atol=1e-9)
+        python = solver.resolve(kin, cmd, -inf, inf).unmet
+        assert unmet_tasks(residuals, cmd.roles).keys() == python.keys()
+    assert declined > 10
+
+
+def test_damped_hierarchy_damps_as_lexicographic_lstsq() -> None:
+    """A second level nearly dependent on the first (singular value 1e-3 in what the first
+    leaves free): both damp it by the same rule and agree; x = posture fills the rest."""
+    rng = np.random.default_rng(5)
+    n = 12
+    A1, A2 = rng.normal(size=(4, n)), rng.normal(size=(3, n))
+    A2[0] = A1[0] + 1e-3 * rng.normal(size=n) / np.sqrt(n)
+    A, b = np.vstack([A1, A2]), rng.normal(size=7)
+    x_post = rng.normal(size=n)
+    ends = np.array([4, 4, 7, 7])  # contacts, (no balance), held, (no targets)
+    levels = [Level("1", A1, b[:4]), Level("2", A2, b[4:]), Level("posture", np.eye(n), x_post)]
+    x_ref, damping = lexicographic_lstsq(levels, n)
+    assert damping[1] > 0.0
+    assert np.allclose(damped_hierarchy(A, b, ends, x_post), x_ref, atol=1e-12)
 
 
 def test_joint_bounds_keep_every_joint_in_range(talos: Robot) -> None:

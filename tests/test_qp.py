@@ -12,7 +12,7 @@ from wbqp.cli import main
 from wbqp.kinematics import Kinematics
 from wbqp.record import Measures, summary
 from wbqp.robot import Robot
-from wbqp.run import run
+from wbqp.run import RunRecord, run
 from wbqp.solvers import Solution
 from wbqp.solvers.backends import available_backends
 from wbqp.solvers.fsem import FsemSolver
@@ -104,25 +104,15 @@ def test_with_redundancy_both_meet_every_task() -> None:
 
 
 @pytest.fixture(scope="module")
-def far_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, object], list[Solution]]:
+def far_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, object], RunRecord]:
     path = write_task(tmp_path_factory.mktemp("far"), FAR)
     task, robot = load_task(path)
-    solutions: list[Solution] = []
-
-    class Spy(QpSolver):  # the ticks where the shortcut did not apply (none other is unmet)
-        def resolve(
-            self, kin: Kinematics, cmd: Command, lb: np.ndarray, ub: np.ndarray
-        ) -> Solution:
-            sol = super().resolve(kin, cmd, lb, ub)
-            solutions.append(sol)
-            return sol
-
-    rec = run(task, robot, "qp", solver=Spy(robot))
-    return summary(rec, Measures(rec)), solutions
+    rec = run(task, robot, "qp")
+    return summary(rec, Measures(rec)), rec
 
 
 def test_unreachable_target_keeps_limits_contacts_and_balance(
-    far_run: tuple[dict[str, object], list[Solution]],
+    far_run: tuple[dict[str, object], RunRecord],
 ) -> None:
     s, _ = far_run
     assert s["failures"] == 0
@@ -137,15 +127,14 @@ def test_unreachable_target_keeps_limits_contacts_and_balance(
 
 
 def test_priority_balance_at_solver_precision_while_the_hand_takes_the_rest(
-    far_run: tuple[dict[str, object], list[Solution]],
+    far_run: tuple[dict[str, object], RunRecord],
 ) -> None:
-    _, solutions = far_run
-    unmet_hand = [sol for sol in solutions if "target left_hand" in sol.unmet]
-    assert len(unmet_hand) > 50
-    for sol in solutions:
-        assert not {"com", "body orientation", "contact right_foot", "still right_hand"} & set(
-            sol.unmet
-        )
+    """Over every tick (the compiled path's and the cascade's): only the hand's target is
+    ever unmet (residual over 1e-7), on many ticks, and the cascade ran on some."""
+    _, rec = far_run
+    assert set(rec.unmet) == {"target left_hand"}
+    assert rec.unmet_ticks["target left_hand"] > 50
+    assert rec.cascade_ticks > 0
 
 
 def test_unreachable_task_exits_0_and_names_what_was_not_met(

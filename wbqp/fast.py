@@ -433,8 +433,16 @@ def _reduce_into(A: np.ndarray, row: int, J: np.ndarray, B: np.ndarray, c1: np.n
         A[row : row + m, c1[k] - 6] += JB[:, k]
 
 
+# Role codes of the limbs in a tick (wbqp.scenario.ROLES, in that order).
+BASE, CONTACT, HOLD, TARGET, STILL = 0, 1, 2, 3, 4
+N_SLOTS = 10  # tasks of a stack: a twist per limb (4), CoM, body orientation, still per limb (4)
+SLOT_COM, SLOT_BODY = 4, 5
+OUTSIDE, INSIDE = 1, 2  # qp_resolution's status
+RANK_TOL = 1e-9  # relative singular-value cut of the nullspace projections
+
+
 @njit(cache=True)
-def qp_equality_solution(
+def qp_stack(
     Jf: np.ndarray,
     Jcom: np.ndarray,
     r: np.ndarray,
@@ -443,69 +451,155 @@ def qp_equality_solution(
     cols: np.ndarray,
     ncols: np.ndarray,
     base: int,
-    embedded: np.ndarray,
+    roles: np.ndarray,
     twists: np.ndarray,
-    still: np.ndarray,
+    u: np.ndarray,
+    w_d: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The levels of wbqp.stack above the posture, stacked: (A, b) on the joint rates x, the
+    base map B (v[:6] = B x[c1 - 6]), the base limb's columns c1, and an index array:
+    each level's end row (contacts, balance, held, targets; an empty level ends where the
+    one before does), then each task slot's start and end rows (N_SLOTS pairs; an empty slot
+    has start = end)."""
+    nv, n_limbs = Jcom.shape[1], Jf.shape[0]
+    n = nv - 6
+    c1 = cols[base, : ncols[base]]
+    J1 = columns(Jf[base], c1, len(c1))
+    B = base_map(J1, r[base], r_o, R_o)
+    rows = 6
+    for i in range(n_limbs):
+        if roles[i] == CONTACT or roles[i] == HOLD or roles[i] == TARGET:
+            rows += 6
+        elif roles[i] == STILL:
+            rows += ncols[i]
+    A = np.zeros((rows, n))
+    b = np.zeros(rows)
+    ends = np.zeros(4, dtype=np.int64)
+    slots = np.zeros((N_SLOTS, 2), dtype=np.int64)
+    row = 0
+    for level in range(4):
+        if level == 1:  # balance: the CoM (Eq. 39) and the body's angular velocity (Eq. 22)
+            _reduce_into(A, row, Jcom, B, c1)
+            b[row : row + 3] = u
+            slots[SLOT_COM] = row, row + 3
+            row += 3
+            for k in range(len(c1)):
+                A[row : row + 3, c1[k] - 6] = -J1[3:, k]
+            b[row : row + 3] = w_d
+            slots[SLOT_BODY] = row, row + 3
+            row += 3
+        for i in range(n_limbs):
+            twist_level = 0 if roles[i] == CONTACT else 2 if roles[i] == HOLD else 3
+            if roles[i] in (CONTACT, HOLD, TARGET) and twist_level == level:
+                _reduce_into(A, row, Jf[i], B, c1)
+                b[row : row + 6] = twists[i]
+                slots[i] = row, row + 6
+                row += 6
+        if level == 2:  # held: the still limbs' joints after the held twists
+            for i in range(n_limbs):
+                if roles[i] == STILL:
+                    slots[6 + i, 0] = row
+                    for k in range(ncols[i]):
+                        A[row, cols[i, k] - 6] = 1.0
+                        row += 1
+                    slots[6 + i, 1] = row
+        ends[level] = row
+    return A, b, B, c1, np.concatenate((ends, slots.ravel()))
+
+
+@njit(cache=True)
+def qp_equality_solution(
+    A: np.ndarray, b: np.ndarray, x_posture: np.ndarray
+) -> tuple[np.ndarray, bool]:
+    """The hierarchy of A x = b (by levels) over the posture x = x_posture at once, and whether
+    that applies: with full row rank and no singular value under SIGMA_SAFE every level is
+    met exactly, every level's damping is zero (a level's singular values in what the levels
+    above leave free are no smaller than the stack's), and the strict hierarchy's solution
+    is x_posture's projection, x = x_p + A^T (A A^T)^-1 (b - A x_p)."""
+    if A.shape[0] > A.shape[1]:
+        return x_posture, False
+    L, safe = well_conditioned(gram(A))
+    if not safe:
+        return x_posture, False
+    residual = (b - mv(A, x_posture)).reshape(-1, 1)
+    cholesky_solve_into(L, residual)
+    return x_posture + mv(A.T, residual[:, 0]), True
+
+
+@njit(cache=True)
+def damped_hierarchy(
+    A: np.ndarray, b: np.ndarray, ends: np.ndarray, x_posture: np.ndarray
+) -> np.ndarray:
+    """The levels A[ends[k-1]:ends[k]] x = b, then x = x_posture, by nullspace projections
+    with each level damped by `wbqp.linalg.singular_damping` of its smallest singular value
+    in what the levels above leave free: `wbqp.solvers.qp.lexicographic_lstsq`, compiled."""
+    n = A.shape[1]
+    x = np.zeros(n)
+    Z = np.eye(n)  # orthonormal basis of what the levels so far leave free
+    start = 0
+    for k in range(len(ends) + 1):
+        end = ends[k] if k < len(ends) else start + n
+        if end == start or Z.shape[1] == 0:
+            continue
+        if k < len(ends):
+            Ak, bk = A[start:end], b[start:end]
+        else:  # the posture level
+            Ak, bk = np.eye(n), x_posture
+        start = end
+        U, s, Vt = np.linalg.svd(np.ascontiguousarray(Ak) @ Z)
+        rank = 0
+        for value in s:
+            if value > RANK_TOL * max(1.0, s[0]):
+                rank += 1
+        lam2 = singular_damping(s[rank - 1]) if rank else 0.0
+        coef = np.ascontiguousarray(U[:, :rank].T) @ (bk - mv(Ak, x))
+        for i in range(rank):
+            coef[i] *= s[i] / (s[i] * s[i] + lam2)
+        x = x + Z @ (np.ascontiguousarray(Vt[:rank].T) @ coef)
+        Z = Z @ np.ascontiguousarray(Vt[rank:].T)
+    return x
+
+
+@njit(cache=True)
+def qp_resolution(
+    Jf: np.ndarray,
+    Jcom: np.ndarray,
+    r: np.ndarray,
+    r_o: np.ndarray,
+    R_o: np.ndarray,
+    cols: np.ndarray,
+    ncols: np.ndarray,
+    base: int,
+    roles: np.ndarray,
+    twists: np.ndarray,
     u: np.ndarray,
     w_d: np.ndarray,
     x_posture: np.ndarray,
     lb: np.ndarray,
     ub: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """The stack of wbqp.stack solved at once when every level can be met (wbqp.solvers.qp).
-
-    Returns joint rates x (n,), the full velocity v (nv,), and a status: 0 when the stacked
-    equalities A x = b have a singular value under SIGMA_SAFE (or more rows than columns),
-    1 when x leaves the bounds [lb, ub], 2 when x is the answer. With full row rank and no
-    small singular value every level is met exactly, every level's damping is zero (a
-    level's singular values in what the levels above leave free are no smaller than the
-    stack's), and the strict hierarchy's solution is x_posture's projection:
-    x = x_p + A^T (A A^T)^-1 (b - A x_p)."""
-    nv = Jcom.shape[1]
-    n = nv - 6
-    n1 = ncols[base]
-    c1 = cols[base, :n1]
-    J1 = columns(Jf[base], c1, n1)
-    B = base_map(J1, r[base], r_o, R_o)
-    rows = 6  # CoM and body orientation
-    for i in range(Jf.shape[0]):
-        if i != base and embedded[i]:
-            rows += 6
-        elif still[i]:
-            rows += ncols[i]
-    if rows > n:
-        return np.zeros(n), np.zeros(nv), 0
-    A = np.zeros((rows, n))
-    b = np.zeros(rows)
-    row = 0
-    for i in range(Jf.shape[0]):
-        if i != base and embedded[i]:
-            _reduce_into(A, row, Jf[i], B, c1)
-            b[row : row + 6] = twists[i]
-            row += 6
-    _reduce_into(A, row, Jcom, B, c1)
-    b[row : row + 3] = u
-    row += 3
-    for k in range(n1):
-        A[row : row + 3, c1[k] - 6] = -J1[3:, k]
-    b[row : row + 3] = w_d
-    row += 3
-    for i in range(Jf.shape[0]):
-        if still[i]:
-            for k in range(ncols[i]):
-                A[row, cols[i, k] - 6] = 1.0
-                row += 1
-    L, safe = well_conditioned(gram(A))
-    if not safe:
-        return np.zeros(n), np.zeros(nv), 0
-    residual = np.empty((rows, 1))
-    residual[:, 0] = b - mv(A, x_posture)
-    x = x_posture + mv(A.T, cholesky_solve(L, residual)[:, 0])
-    v = np.empty(nv)
+) -> tuple[np.ndarray, int, np.ndarray]:
+    """The QP's tick without its cascade (wbqp.solvers.qp): the hierarchy without bounds, as
+    one projection when it applies, else level by level with damping. Returns the full
+    velocity v, a status (INSIDE: x is the QP's answer, clipped to the bounds; OUTSIDE: it
+    leaves [lb, ub] and the cascade must run) and each task slot's residual norm."""
+    A, b, B, c1, index = qp_stack(Jf, Jcom, r, r_o, R_o, cols, ncols, base, roles, twists, u, w_d)
+    x, exact = qp_equality_solution(A, b, x_posture)
+    if not exact:
+        x = damped_hierarchy(A, b, index[:4], x_posture)
+    residuals = np.zeros(N_SLOTS)
+    v = np.zeros(Jcom.shape[1])
+    for i in range(len(x)):
+        if x[i] < lb[i] - 1e-12 or x[i] > ub[i] + 1e-12:
+            return v, OUTSIDE, residuals
+        x[i] = min(max(x[i], lb[i]), ub[i])  # solver tolerance must not cross a limit
+    error = mv(A, x) - b
+    for slot in range(N_SLOTS):
+        for row in range(index[4 + 2 * slot], index[5 + 2 * slot]):
+            residuals[slot] += error[row] * error[row]
+        residuals[slot] = np.sqrt(residuals[slot])
     v[:6] = mv(B, x[c1 - 6])
     v[6:] = x
-    inside = np.all(x >= lb) and np.all(x <= ub)
-    return x, v, 2 if inside else 1
+    return v, INSIDE, residuals
 
 
 @njit(cache=True)

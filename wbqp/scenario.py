@@ -52,6 +52,12 @@ ROLES = ("base", "contact", "hold", "target", "still")  # what each limb does in
 
 
 @cache
+def role_codes(roles: tuple[str, ...]) -> np.ndarray:
+    """Each limb's role as its index in ROLES (the codes of wbqp.fast: BASE ... STILL)."""
+    return np.array([ROLES.index(role) for role in roles], dtype=np.int64)
+
+
+@cache
 def role_masks(roles: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Which limbs are embedded (contact, hold, target) and which are held still."""
     embedded = np.array([r in ("contact", "hold", "target") for r in roles])
@@ -60,6 +66,7 @@ def role_masks(roles: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
 
 PACKED = {  # References' per-tick arrays as wbqp.tick.compiled_tick reads them
     "indices": ((2,), np.int64),  # base_index, foot_index
+    "roles": ((4,), np.int64),  # role_codes
     "embedded_mask": ((4,), np.bool_),
     "still_mask": ((4,), np.bool_),
     "ref_pos": ((4, 3), np.float64),
@@ -310,8 +317,9 @@ class Scenario:
         buffers = self._buffers
         buffers["indices"][:] = refs.base_index, refs.foot_index
         buffers["body_gain"][0] = refs.body_gain
+        buffers["roles"][:] = role_codes(refs.roles)
         for name in PACKED:
-            if name not in ("indices", "body_gain"):
+            if name not in ("indices", "body_gain", "roles"):
                 buffers[name][:] = getattr(refs, name)
         refs.packed = self.packed
 

@@ -16,7 +16,7 @@ import numpy as np
 from wbqp.fast import command_twists
 from wbqp.kinematics import Kinematics
 from wbqp.robot import LIMBS, FloatArray, LimbName
-from wbqp.scenario import References, role_masks
+from wbqp.scenario import References, role_codes, role_masks
 
 
 @dataclass
@@ -31,6 +31,7 @@ class Command:
 
     def __post_init__(self) -> None:
         self.embedded_mask, self.still_mask = role_masks(self.roles)
+        self.role_codes = role_codes(self.roles)
 
     @classmethod
     def of(

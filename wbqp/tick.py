@@ -4,15 +4,15 @@ In order, each step the kernel of its own module:
   1. u by the posture law, Eq. (30) (`wbqp.control.posture.posture_law`), plus the
      disturbance of Eq. (27);
   2. the Command's feedback twists (`wbqp.fast.command_twists`, see wbqp.tasks);
-  3. the resolution: FSEM (`wbqp.fast.fsem_rates`) or the QP's exact shortcut inside the
-     joint bounds (`wbqp.limits.joint_bounds`, `wbqp.fast.qp_equality_solution`);
+  3. the resolution: FSEM (`wbqp.fast.fsem_rates`) or the QP's hierarchy without bounds,
+     kept when it is inside the joint bounds (`wbqp.limits.joint_bounds`,
+     `wbqp.fast.qp_resolution`);
   4. q (+) v dt with the contacts held (`wbqp.contacts.advance`);
   5. the kinematics at the new configuration, for the next tick (`wbqp.tree`).
 It is the same sequence as the Python path (PostureController, build_command,
 Solver.solve, ContactKeeper.step) in one call instead of a dozen, which at these sizes is
-most of the time of a tick. When the QP's shortcut does not apply (the bounds bind, or the
-stack is near singular) it stops after step 2 and the run loop finishes the tick with the
-cascade (`QpSolver.resolve`).
+most of the time of a tick. When the QP's hierarchy leaves the bounds it stops after step 2
+and the run loop finishes the tick with the cascade (`QpSolver.resolve`).
 """
 
 from __future__ import annotations
@@ -25,14 +25,14 @@ from numba.experimental import structref
 
 from wbqp.contacts import ContactKeeper, advance
 from wbqp.control.posture import PostureController, posture_law
-from wbqp.fast import Record, command_twists, fsem_rates, qp_equality_solution
+from wbqp.fast import INSIDE, N_SLOTS, Record, command_twists, fsem_rates, qp_resolution
 from wbqp.kinematics import Kinematics
 from wbqp.limits import joint_bounds
 from wbqp.robot import LIMBS, FloatArray, Robot
 from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
-from wbqp.solvers.qp import QpSolver
+from wbqp.solvers.qp import MET, QpSolver, unmet_tasks
 from wbqp.tasks import MAX_FEEDBACK, Command, build_command
 from wbqp.tree import tree_kinematics
 
@@ -48,7 +48,7 @@ CONSTANTS = (
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
-    *("v", "u", "twists", "w_d", "bounds"),
+    *("v", "u", "twists", "w_d", "bounds", "residuals"),
 )
 
 
@@ -128,7 +128,7 @@ def compiled_tick(
         if not k.shortcut:
             return CASCADE, q
         x_posture = k.posture_gain * (k.q_nominal - q[7:])
-        _, k.v[:], status = qp_equality_solution(
+        k.v[:], status, k.residuals[:] = qp_resolution(
             k.Jf,
             k.Jcom,
             k.positions,
@@ -137,16 +137,15 @@ def compiled_tick(
             k.cols,
             k.ncols,
             base,
-            r.embedded_mask,
+            r.roles,
             k.twists,
-            r.still_mask,
             k.u,
             k.w_d,
             x_posture,
             k.bounds[0],
             k.bounds[1],
         )
-        if status != 2:
+        if status != INSIDE:
             return CASCADE, q
     else:
         k.v[:] = fsem_rates(
@@ -288,6 +287,7 @@ class CompiledTick(Tick):
         self.twists = np.zeros((len(LIMBS), 6))
         self.w_d = np.zeros(3)
         self.bounds = np.zeros((2, nj))
+        self.residuals = np.zeros(N_SLOTS)  # the QP's task residuals (wbqp.fast.qp_resolution)
         self._kin: Kinematics | None = None
         self._constants: TickConstants | None = None
 
@@ -303,7 +303,7 @@ class CompiledTick(Tick):
             *(ctl.kp, ctl.kc, ctl.dt, ctl.u_prev, ctl.c_prev),
             *self._solver_args,
             *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
-            *(self.v, self.u, self.twists, self.w_d, self.bounds),
+            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals),
         )
 
     def __call__(
@@ -314,7 +314,7 @@ class CompiledTick(Tick):
         c_ddot_prev: FloatArray,
         eps: FloatArray,
     ) -> tuple[FloatArray, Solution]:
-        """`compiled_tick`, finished by the QP's cascade when the shortcut does not apply."""
+        """`compiled_tick`, finished by the QP's cascade when the bounds bind."""
         if kin is not self._kin:
             self._bind(kin)
         status, q_next = compiled_tick(
@@ -335,7 +335,8 @@ class CompiledTick(Tick):
             )
             return self.advance(kin, refs, qp.resolve(kin, cmd, lb, ub))
         kin.q = q_next
-        return q_next, Solution(self.v, active=qp.limits.active(self.v[6:], lb, ub))
+        unmet = unmet_tasks(self.residuals, refs.roles) if self.residuals.max() > MET else {}
+        return q_next, Solution(self.v, unmet=unmet, active=qp.limits.active(self.v[6:], lb, ub))
 
 
 def make_tick(

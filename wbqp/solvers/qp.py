@@ -16,7 +16,9 @@ better than the unbounded one, and that one is feasible), and no QP is needed; o
 the cascade runs on the backend. When the stacked equalities have full row rank and no
 singular value under SIGMA_SAFE (the common case), every level is met and the hierarchy's
 solution is one projection, `wbqp.fast.qp_equality_solution`; otherwise it is found by
-nullspace projections level by level (`lexicographic_lstsq`). Set
+nullspace projections level by level, damped near singularities (`wbqp.fast.
+damped_hierarchy`, compiled; `lexicographic_lstsq` is the same in Python, for the cascade's
+damping). `wbqp.fast.qp_resolution` does all that in one compiled call. Set
 `qp.unconstrained_first: false` to always run the cascade.
 """
 
@@ -24,18 +26,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbqp.fast import qp_equality_solution
+from wbqp.fast import INSIDE, RANK_TOL, SLOT_BODY, SLOT_COM, qp_resolution
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
 from wbqp.linalg import singular_damping
-from wbqp.robot import FloatArray, Robot
+from wbqp.robot import LIMBS, FloatArray, Robot
 from wbqp.solvers import Solution
 from wbqp.solvers.backends import Backend, make_backend
 from wbqp.stack import Level, StackBuilder
 from wbqp.tasks import Command
 
 MET = 1e-7  # a level whose residual norm is below this is met exactly
-RANK_TOL = 1e-9  # relative singular-value cut of the nullspace projections
 
 
 def lexicographic_lstsq(levels: list[Level], n: int) -> tuple[FloatArray, list[float]]:
@@ -87,11 +88,15 @@ class QpSolver:
 
     def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
         lb, ub = self.limits.bounds(kin.q, dt)
-        if self.unconstrained_first:  # every level met at once, inside the bounds: done
+        if self.unconstrained_first:  # the hierarchy without bounds is inside them: done
             x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
-            x_eq, v, status = self.equality_solution(kin, cmd, x_posture, lb, ub)
-            if status == 2:
-                return Solution(v, active=self.limits.active(x_eq, lb, ub))
+            v, status, residuals = self.resolution(kin, cmd, x_posture, lb, ub)
+            if status == INSIDE:
+                return Solution(
+                    v,
+                    unmet=unmet_tasks(residuals, cmd.roles),
+                    active=self.limits.active(v[6:], lb, ub),
+                )
         return self.resolve(kin, cmd, lb, ub)
 
     def resolve(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
@@ -125,11 +130,11 @@ class QpSolver:
             stack.velocity(x), unmet=unmet, active=self.limits.active(x, lb, ub), cascade=cascade
         )
 
-    def equality_solution(
+    def resolution(
         self, kin: Kinematics, cmd: Command, x_posture: FloatArray, lb: FloatArray, ub: FloatArray
-    ) -> tuple[FloatArray, FloatArray, int]:
-        """`wbqp.fast.qp_equality_solution` on this tick: joint rates, velocity, status."""
-        return qp_equality_solution(
+    ) -> tuple[FloatArray, int, FloatArray]:
+        """`wbqp.fast.qp_resolution` on this tick: velocity, status, task residuals."""
+        return qp_resolution(
             kin.Jf,
             kin.Jcom,
             kin.positions,
@@ -138,9 +143,8 @@ class QpSolver:
             self.cols,
             self.ncols,
             cmd.base_index,
-            cmd.embedded_mask,
+            cmd.role_codes,
             cmd.twists,
-            cmd.still_mask,
             cmd.com_velocity,
             cmd.body_angular_velocity,
             x_posture,
@@ -173,3 +177,17 @@ class QpSolver:
             eq_A.append(level.A)
             eq_b.append(level.b if met else achieved)
         return x
+
+
+def unmet_tasks(residuals: FloatArray, roles: tuple[str, ...]) -> dict[str, float]:
+    """Task label -> residual norm, for the task slots of `wbqp.fast.qp_resolution` over MET."""
+    unmet = {}
+    for slot in np.flatnonzero(residuals > MET):
+        if slot < len(LIMBS):
+            label = f"{roles[slot]} {LIMBS[slot]}"
+        elif slot in (SLOT_COM, SLOT_BODY):
+            label = "com" if slot == SLOT_COM else "body orientation"
+        else:
+            label = f"still {LIMBS[slot - SLOT_BODY - 1]}"
+        unmet[label] = float(residuals[slot])
+    return unmet
