@@ -581,7 +581,8 @@ def qp_resolution(
     """The QP's tick without its cascade (wbqp.solvers.qp): the hierarchy without bounds, as
     one projection when it applies, else level by level with damping. Returns the full
     velocity v, a status (INSIDE: x is the QP's answer, clipped to the bounds; OUTSIDE: it
-    leaves [lb, ub] and the cascade must run) and each task slot's residual norm."""
+    leaves [lb, ub] and the cascade must run) and each task slot's residual norm (zero when
+    the one projection applied: it meets every task)."""
     A, b, B, c1, index = qp_stack(Jf, Jcom, r, r_o, R_o, cols, ncols, base, roles, twists, u, w_d)
     x, exact = qp_equality_solution(A, b, x_posture)
     if not exact:
@@ -592,11 +593,12 @@ def qp_resolution(
         if x[i] < lb[i] - 1e-12 or x[i] > ub[i] + 1e-12:
             return v, OUTSIDE, residuals
         x[i] = min(max(x[i], lb[i]), ub[i])  # solver tolerance must not cross a limit
-    error = mv(A, x) - b
-    for slot in range(N_SLOTS):
-        for row in range(index[4 + 2 * slot], index[5 + 2 * slot]):
-            residuals[slot] += error[row] * error[row]
-        residuals[slot] = np.sqrt(residuals[slot])
+    if not exact:  # the one projection meets every task by construction
+        error = mv(A, x) - b
+        for slot in range(N_SLOTS):
+            for row in range(index[4 + 2 * slot], index[5 + 2 * slot]):
+                residuals[slot] += error[row] * error[row]
+            residuals[slot] = np.sqrt(residuals[slot])
     v[:6] = mv(B, x[c1 - 6])
     v[6:] = x
     return v, INSIDE, residuals
