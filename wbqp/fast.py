@@ -589,19 +589,31 @@ def qp_resolution(
         x = damped_hierarchy(A, b, index[:4], x_posture)
     residuals = np.zeros(N_SLOTS)
     v = np.zeros(Jcom.shape[1])
-    for i in range(len(x)):
-        if x[i] < lb[i] - 1e-12 or x[i] > ub[i] + 1e-12:
-            return v, OUTSIDE, residuals
-        x[i] = min(max(x[i], lb[i]), ub[i])  # solver tolerance must not cross a limit
+    if not bounded_velocity(x, lb, ub, B, c1, v):
+        return v, OUTSIDE, residuals
     if not exact:  # the one projection meets every task by construction
         error = mv(A, x) - b
         for slot in range(N_SLOTS):
             for row in range(index[4 + 2 * slot], index[5 + 2 * slot]):
                 residuals[slot] += error[row] * error[row]
             residuals[slot] = np.sqrt(residuals[slot])
+    return v, INSIDE, residuals
+
+
+@njit(cache=True)
+def bounded_velocity(
+    x: np.ndarray, lb: np.ndarray, ub: np.ndarray, B: np.ndarray, c1: np.ndarray, v: np.ndarray
+) -> bool:
+    """Whether the joint rates x are inside [lb, ub] (to 1e-12); if so x clipped to them
+    (solver tolerance must not cross a limit) and v = E x, the full velocity, in place."""
+    for i in range(len(x)):
+        if x[i] < lb[i] - 1e-12 or x[i] > ub[i] + 1e-12:
+            return False
+    for i in range(len(x)):
+        x[i] = min(max(x[i], lb[i]), ub[i])
     v[:6] = mv(B, x[c1 - 6])
     v[6:] = x
-    return v, INSIDE, residuals
+    return True
 
 
 @njit(cache=True)

@@ -24,6 +24,7 @@ from wbqp.contacts import ContactKeeper
 from wbqp.control.disturbance import Disturbance
 from wbqp.control.posture import PostureController
 from wbqp.errors import InputError
+from wbqp.fast import damped_hierarchy
 from wbqp.kinematics import Kinematics
 from wbqp.robot import FEET, LIMBS, FloatArray, Robot
 from wbqp.scenario import Scenario
@@ -189,11 +190,16 @@ def _warm_up(
 ) -> None:
     """One untimed tick on the initial state, with a controller of its own, so compiling (or
     loading) the numba kernels does not land in the first timed tick (0.2 s from the cache);
-    for the QP also its Python path (a tick near a singularity would otherwise pay 10 ms)."""
+    for the QP also what finishes a tick near a singularity or on its bounds (the first such
+    tick would otherwise pay 10-20 ms)."""
     controller = PostureController(task.controller.kp, task.controller.kc, task.dt)
     refs = scenario.at(0, kin)
-    if isinstance(solver, QpSolver):
+    if isinstance(solver, QpSolver):  # both parts of QpSolver.finish
         lb, ub = solver.limits.bounds(kin.q, task.dt)
-        solver.resolve(kin, build_command(refs, kin, np.zeros(3)), lb, ub)
+        cmd = build_command(refs, kin, np.zeros(3))
+        solver.finish(kin, cmd, lb, ub)
+        solver.resolve(kin, cmd, lb, ub)
+        n = len(lb)  # and the damped hierarchy's SVD, which loads LAPACK on its first call
+        damped_hierarchy(np.eye(1, n), np.zeros(1), np.ones(4, dtype=np.int64), np.zeros(n))
     tick = make_tick(robot, solver, controller, contacts, task.dt)
     tick(kin, refs, kin.c[:2].copy(), np.zeros(3), np.zeros(2))

@@ -4,15 +4,16 @@ In order, each step the kernel of its own module:
   1. u by the posture law, Eq. (30) (`wbqp.control.posture.posture_law`), plus the
      disturbance of Eq. (27);
   2. the Command's feedback twists (`wbqp.fast.command_twists`, see wbqp.tasks);
-  3. the resolution: FSEM (`wbqp.fast.fsem_rates`) or the QP's hierarchy without bounds,
-     kept when it is inside the joint bounds (`wbqp.limits.joint_bounds`,
-     `wbqp.fast.qp_resolution`);
+  3. the resolution: FSEM (`wbqp.fast.fsem_rates`) or the QP's hierarchy without bounds as
+     one projection, kept when it applies and is inside the joint bounds
+     (`wbqp.limits.joint_bounds`, `wbqp.fast.qp_equality_solution`);
   4. q (+) v dt with the contacts held (`wbqp.contacts.advance`);
   5. the kinematics at the new configuration, for the next tick (`wbqp.tree`).
 It is the same sequence as the Python path (PostureController, build_command,
 Solver.solve, ContactKeeper.step) in one call instead of a dozen, which at these sizes is
-most of the time of a tick. When the QP's hierarchy leaves the bounds it stops after step 2
-and the run loop finishes the tick with the cascade (`QpSolver.resolve`).
+most of the time of a tick. Otherwise (near a singularity, or when the bounds bind) it stops
+after step 2 and `QpSolver.finish` ends the tick: the damped hierarchy, compiled, then the
+cascade if that leaves the bounds. Keeping those out of this kernel keeps it lean.
 """
 
 from __future__ import annotations
@@ -25,14 +26,21 @@ from numba.experimental import structref
 
 from wbqp.contacts import ContactKeeper, advance
 from wbqp.control.posture import PostureController, posture_law
-from wbqp.fast import INSIDE, N_SLOTS, Record, command_twists, fsem_rates, qp_resolution
+from wbqp.fast import (
+    Record,
+    bounded_velocity,
+    command_twists,
+    fsem_rates,
+    qp_equality_solution,
+    qp_stack,
+)
 from wbqp.kinematics import Kinematics
 from wbqp.limits import joint_bounds
 from wbqp.robot import LIMBS, FloatArray, Robot
 from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
-from wbqp.solvers.qp import MET, QpSolver, unmet_tasks
+from wbqp.solvers.qp import QpSolver
 from wbqp.tasks import MAX_FEEDBACK, Command, build_command
 from wbqp.tree import tree_kinematics
 
@@ -48,7 +56,7 @@ CONSTANTS = (
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
-    *("v", "u", "twists", "w_d", "bounds", "residuals"),
+    *("v", "u", "twists", "w_d", "bounds"),
 )
 
 
@@ -128,7 +136,7 @@ def compiled_tick(
         if not k.shortcut:
             return CASCADE, q
         x_posture = k.posture_gain * (k.q_nominal - q[7:])
-        k.v[:], status, k.residuals[:] = qp_resolution(
+        A, b, B, c1, _ = qp_stack(
             k.Jf,
             k.Jcom,
             k.positions,
@@ -141,12 +149,10 @@ def compiled_tick(
             k.twists,
             k.u,
             k.w_d,
-            x_posture,
-            k.bounds[0],
-            k.bounds[1],
         )
-        if status != INSIDE:
-            return CASCADE, q
+        x, exact = qp_equality_solution(A, b, x_posture)
+        if not exact or not bounded_velocity(x, k.bounds[0], k.bounds[1], B, c1, k.v):
+            return CASCADE, q  # near a singularity, or the bounds bind: Python finishes
     else:
         k.v[:] = fsem_rates(
             k.Jf,
@@ -287,7 +293,6 @@ class CompiledTick(Tick):
         self.twists = np.zeros((len(LIMBS), 6))
         self.w_d = np.zeros(3)
         self.bounds = np.zeros((2, nj))
-        self.residuals = np.zeros(N_SLOTS)  # the QP's task residuals (wbqp.fast.qp_resolution)
         self._kin: Kinematics | None = None
         self._constants: TickConstants | None = None
 
@@ -303,7 +308,7 @@ class CompiledTick(Tick):
             *(ctl.kp, ctl.kc, ctl.dt, ctl.u_prev, ctl.c_prev),
             *self._solver_args,
             *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
-            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals),
+            *(self.v, self.u, self.twists, self.w_d, self.bounds),
         )
 
     def __call__(
@@ -314,7 +319,7 @@ class CompiledTick(Tick):
         c_ddot_prev: FloatArray,
         eps: FloatArray,
     ) -> tuple[FloatArray, Solution]:
-        """`compiled_tick`, finished by the QP's cascade when the bounds bind."""
+        """`compiled_tick`, finished by `QpSolver.finish` where its projection stops."""
         if kin is not self._kin:
             self._bind(kin)
         status, q_next = compiled_tick(
@@ -333,10 +338,9 @@ class CompiledTick(Tick):
             cmd = Command(
                 refs.base_index, refs.roles, self.twists.copy(), self.u.copy(), self.w_d.copy()
             )
-            return self.advance(kin, refs, qp.resolve(kin, cmd, lb, ub))
+            return self.advance(kin, refs, qp.finish(kin, cmd, lb, ub))
         kin.q = q_next
-        unmet = unmet_tasks(self.residuals, refs.roles) if self.residuals.max() > MET else {}
-        return q_next, Solution(self.v, unmet=unmet, active=qp.limits.active(self.v[6:], lb, ub))
+        return q_next, Solution(self.v, active=qp.limits.active(self.v[6:], lb, ub))
 
 
 def make_tick(

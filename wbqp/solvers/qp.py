@@ -88,6 +88,11 @@ class QpSolver:
 
     def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
         lb, ub = self.limits.bounds(kin.q, dt)
+        return self.finish(kin, cmd, lb, ub)
+
+    def finish(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
+        """The tick within the bounds [lb, ub]: the hierarchy without them (compiled), else
+        the cascade."""
         if self.unconstrained_first:  # the hierarchy without bounds is inside them: done
             x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
             v, status, residuals = self.resolution(kin, cmd, x_posture, lb, ub)
@@ -100,8 +105,8 @@ class QpSolver:
         return self.resolve(kin, cmd, lb, ub)
 
     def resolve(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
-        """The tick when the shortcut does not apply: the hierarchy without bounds by
-        nullspace projections, then the cascade if that leaves the bounds [lb, ub]."""
+        """The tick in Python: the hierarchy without bounds by nullspace projections, then the
+        cascade if that leaves the bounds [lb, ub] (always, with unconstrained_first off)."""
         if self._stack is None or self._stack.kin is not kin:
             self._stack = StackBuilder(kin, self.posture_gain)
         stack = self._stack
