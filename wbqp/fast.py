@@ -21,6 +21,8 @@ from numba.core import types
 from wbqp.linalg import SIGMA_SAFE, singular_damping
 
 SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
+# Role codes of the limbs in a tick (wbqp.scenario.ROLES, in that order).
+BASE, CONTACT, HOLD, TARGET, STILL = 0, 1, 2, 3, 4
 
 
 class Record(types.StructRef):
@@ -191,14 +193,6 @@ def lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def skew(r: np.ndarray) -> np.ndarray:
-    S = np.zeros((3, 3))
-    S[0, 1], S[0, 2], S[1, 0] = -r[2], r[1], r[2]
-    S[1, 2], S[2, 0], S[2, 1] = -r[0], -r[1], r[0]
-    return S
-
-
-@njit(cache=True)
 def log3(R: np.ndarray) -> np.ndarray:
     """Rotation vector of R (the inverse of Rodrigues' formula)."""
     theta = _angle(R[0, 0] + R[1, 1] + R[2, 2])
@@ -293,12 +287,18 @@ def command_twists(
 
 @njit(cache=True)
 def base_map(J1: np.ndarray, r1: np.ndarray, r_o: np.ndarray, R_o: np.ndarray) -> np.ndarray:
-    """Eq. (16) with x_1' = 0: v[:6] = B q_1' (wbqp.kinematics.base_limb_body_map)."""
-    X = -J1
-    X[:3] -= mm(skew(r1 - r_o), J1[3:])
-    B = np.empty_like(X)
-    B[:3] = mm(R_o.T, X[:3])
-    B[3:] = mm(R_o.T, X[3:])
+    """Eq. (16) with x_1' = 0: v[:6] = B q_1' (wbqp.kinematics.base_limb_body_map), column by
+    column: [R_o^T (-J_v1 - (r_1 - r_o) x J_w1); -R_o^T J_w1]."""
+    d0, d1, d2 = r1[0] - r_o[0], r1[1] - r_o[1], r1[2] - r_o[2]
+    B = np.empty((6, J1.shape[1]))
+    for k in range(J1.shape[1]):
+        wx, wy, wz = J1[3, k], J1[4, k], J1[5, k]
+        lx = -J1[0, k] - (d1 * wz - d2 * wy)
+        ly = -J1[1, k] - (d2 * wx - d0 * wz)
+        lz = -J1[2, k] - (d0 * wy - d1 * wx)
+        for e in range(3):
+            B[e, k] = R_o[0, e] * lx + R_o[1, e] * ly + R_o[2, e] * lz
+            B[3 + e, k] = -(R_o[0, e] * wx + R_o[1, e] * wy + R_o[2, e] * wz)
     return B
 
 
@@ -313,7 +313,7 @@ def fsem_rates(
     cols: np.ndarray,
     ncols: np.ndarray,
     base: int,
-    embedded: np.ndarray,
+    roles: np.ndarray,
     twists: np.ndarray,
     u: np.ndarray,
     w_d: np.ndarray,
@@ -321,8 +321,9 @@ def fsem_rates(
     """Eq. (16)-(24) (wbqp.solvers.fsem): the full velocity v (nv,).
 
     Jf (L, 6, nv) world-aligned frame Jacobians, Jcom (3, nv), r (L, 3) end positions,
-    cols (L, k) each limb's velocity indices (ncols of them), embedded (L,) which limbs
-    are embedded with twists (L, 6); the others (but the base) keep their joints still.
+    cols (L, k) each limb's velocity indices (ncols of them), roles (L,) the limbs' role
+    codes: CONTACT, HOLD and TARGET limbs are embedded with twists (L, 6), STILL ones keep
+    their joints still.
     Written out in loops over the limbs' columns: no temporary per limb."""
     nv, n_limbs, n1 = Jcom.shape[1], Jf.shape[0], ncols[base]
     r1 = r[base]
@@ -345,7 +346,7 @@ def fsem_rates(
     Ls = np.zeros((n_limbs, 6, 6))  # Cholesky factors of J_i J_i^T (+ lambda^2 I)
     KT = np.empty((6, 3))  # (J_ci J_i^+)^T = (J_i J_i^T)^-1 J_i J_ci^T
     for i in range(n_limbs):
-        if i == base or not embedded[i]:
+        if roles[i] not in (CONTACT, HOLD, TARGET):
             continue
         ni = ncols[i]
         for a in range(6):
@@ -384,12 +385,12 @@ def fsem_rates(
     cholesky_solve_into(L1, y)
     q1 = mv(A.T, y[:, 0])  # Eq. (22)
     v = np.zeros(nv)
-    t1 = mv(J1, q1)  # J_1 q_1', the base limb's twist as the body sees it
+    t1 = mv(J1, q1)  # J_1 q_1', the base limb's twist from its own joints
     for k in range(n1):
         v[cols[base, k]] = q1[k]
     x = np.empty((6, 1))
     for i in range(n_limbs):
-        if i == base or not embedded[i]:
+        if roles[i] not in (CONTACT, HOLD, TARGET):
             continue
         d = r1 - r[i]  # q_i' = J_i^+ (x_i,d' + X_i1 J_1 q_1') (Eq. 24)
         x[0, 0] = twists[i, 0] + t1[0] + d[1] * t1[5] - d[2] * t1[4]
@@ -408,18 +409,7 @@ def fsem_rates(
                 + Jf[i, 4, col] * x[4, 0]
                 + Jf[i, 5, col] * x[5, 0]
             )
-    # Eq. (16): the body twist that keeps the base limb's end still, in pinocchio's frame
-    d = r1 - r_o
-    lin = np.array(
-        [
-            -t1[0] - (d[1] * t1[5] - d[2] * t1[4]),
-            -t1[1] - (d[2] * t1[3] - d[0] * t1[5]),
-            -t1[2] - (d[0] * t1[4] - d[1] * t1[3]),
-        ]
-    )
-    for e in range(3):
-        v[e] = R_o[0, e] * lin[0] + R_o[1, e] * lin[1] + R_o[2, e] * lin[2]
-        v[3 + e] = -(R_o[0, e] * t1[3] + R_o[1, e] * t1[4] + R_o[2, e] * t1[5])
+    v[:6] = mv(base_map(J1, r1, r_o, R_o), q1)  # Eq. (16)
     return v
 
 
@@ -433,8 +423,6 @@ def _reduce_into(A: np.ndarray, row: int, J: np.ndarray, B: np.ndarray, c1: np.n
         A[row : row + m, c1[k] - 6] += JB[:, k]
 
 
-# Role codes of the limbs in a tick (wbqp.scenario.ROLES, in that order).
-BASE, CONTACT, HOLD, TARGET, STILL = 0, 1, 2, 3, 4
 N_SLOTS = 10  # tasks of a stack: a twist per limb (4), CoM, body orientation, still per limb (4)
 SLOT_COM, SLOT_BODY = 4, 5
 OUTSIDE, INSIDE = 1, 2  # qp_resolution's status
@@ -562,33 +550,25 @@ def damped_hierarchy(
 
 @njit(cache=True)
 def qp_resolution(
-    Jf: np.ndarray,
-    Jcom: np.ndarray,
-    r: np.ndarray,
-    r_o: np.ndarray,
-    R_o: np.ndarray,
-    cols: np.ndarray,
-    ncols: np.ndarray,
-    base: int,
-    roles: np.ndarray,
-    twists: np.ndarray,
-    u: np.ndarray,
-    w_d: np.ndarray,
+    A: np.ndarray,
+    b: np.ndarray,
+    B: np.ndarray,
+    c1: np.ndarray,
+    index: np.ndarray,
     x_posture: np.ndarray,
     lb: np.ndarray,
     ub: np.ndarray,
 ) -> tuple[np.ndarray, int, np.ndarray]:
-    """The QP's tick without its cascade (wbqp.solvers.qp): the hierarchy without bounds, as
-    one projection when it applies, else level by level with damping. Returns the full
-    velocity v, a status (INSIDE: x is the QP's answer, clipped to the bounds; OUTSIDE: it
-    leaves [lb, ub] and the cascade must run) and each task slot's residual norm (zero when
-    the one projection applied: it meets every task)."""
-    A, b, B, c1, index = qp_stack(Jf, Jcom, r, r_o, R_o, cols, ncols, base, roles, twists, u, w_d)
+    """The QP's tick without its cascade (wbqp.solvers.qp) on the stack of `qp_stack`: the
+    hierarchy without bounds, as one projection when it applies, else level by level with
+    damping. Returns the full velocity v, a status (INSIDE: x is the QP's answer, clipped to
+    the bounds; OUTSIDE: it leaves [lb, ub] and the cascade must run) and each task slot's
+    residual norm (zero when the one projection applied: it meets every task)."""
     x, exact = qp_equality_solution(A, b, x_posture)
     if not exact:
         x = damped_hierarchy(A, b, index[:4], x_posture)
     residuals = np.zeros(N_SLOTS)
-    v = np.zeros(Jcom.shape[1])
+    v = np.zeros(A.shape[1] + 6)
     if not bounded_velocity(x, lb, ub, B, c1, v):
         return v, OUTSIDE, residuals
     if not exact:  # the one projection meets every task by construction

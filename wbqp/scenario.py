@@ -49,6 +49,7 @@ class PoseReference:
 
 
 ROLES = ("base", "contact", "hold", "target", "still")  # what each limb does in a tick
+EMBEDDED = ("contact", "hold", "target")  # the roles with a desired twist (Eq. 10)
 
 
 @cache
@@ -57,18 +58,9 @@ def role_codes(roles: tuple[str, ...]) -> np.ndarray:
     return np.array([ROLES.index(role) for role in roles], dtype=np.int64)
 
 
-@cache
-def role_masks(roles: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Which limbs are embedded (contact, hold, target) and which are held still."""
-    embedded = np.array([r in ("contact", "hold", "target") for r in roles])
-    return embedded, np.array([r == "still" for r in roles])
-
-
 PACKED = {  # References' per-tick arrays as wbqp.tick.compiled_tick reads them
     "indices": ((2,), np.int64),  # base_index, foot_index
     "roles": ((4,), np.int64),  # role_codes
-    "embedded_mask": ((4,), np.bool_),
-    "still_mask": ((4,), np.bool_),
     "ref_pos": ((4, 3), np.float64),
     "ref_rot": ((4, 3, 3), np.float64),
     "ref_twist": ((4, 6), np.float64),
@@ -117,8 +109,6 @@ class References:
     roles: tuple[str, ...] = ()  # ROLES
     base_index: int = 0  # LIMBS index of the base limb
     foot_index: int = -1  # of the other support foot, -1 if none
-    embedded_mask: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
-    still_mask: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
     gains: FloatArray = field(default_factory=lambda: np.zeros(4))  # feedback gain [1/s], 0: none
     body_gain: float = 0.0  # [1/s]
     ref_pos: FloatArray = field(default_factory=lambda: np.zeros((4, 3)))
@@ -147,7 +137,6 @@ class References:
         self.base_index = LIMBS.index(self.base_limb)
         others = [LIMBS.index(f) for f in self.support if f != self.base_limb]
         self.foot_index = others[0] if others else -1
-        self.embedded_mask, self.still_mask = role_masks(self.roles)
 
 
 def phase_duration(phase: MotionPhase | WalkPhase) -> float:

@@ -16,7 +16,7 @@ import numpy as np
 from wbqp.fast import command_twists
 from wbqp.kinematics import Kinematics
 from wbqp.robot import LIMBS, FloatArray, LimbName
-from wbqp.scenario import References, role_codes, role_masks
+from wbqp.scenario import EMBEDDED, References, role_codes
 
 
 @dataclass
@@ -30,8 +30,7 @@ class Command:
     body_angular_velocity: FloatArray  # w_o,d (3,) [rad/s]
 
     def __post_init__(self) -> None:
-        self.embedded_mask, self.still_mask = role_masks(self.roles)
-        self.role_codes = role_codes(self.roles)
+        self.role_codes = role_codes(self.roles)  # for the compiled kernels
 
     @classmethod
     def of(
@@ -70,11 +69,11 @@ class Command:
 
     @property
     def embedded(self) -> dict[LimbName, FloatArray]:
-        return {limb: self.twists[i] for i, limb in enumerate(LIMBS) if self.embedded_mask[i]}
+        return {limb: self.twists[i] for i, limb in enumerate(LIMBS) if self.roles[i] in EMBEDDED}
 
     @property
     def still(self) -> tuple[LimbName, ...]:
-        return tuple(limb for i, limb in enumerate(LIMBS) if self.still_mask[i])
+        return tuple(limb for limb, role in zip(LIMBS, self.roles, strict=True) if role == "still")
 
     def role(self, limb: LimbName) -> str:
         return self.roles[LIMBS.index(limb)]

@@ -164,7 +164,7 @@ def compiled_tick(
             k.cols,
             k.ncols,
             base,
-            r.embedded_mask,
+            r.roles,
             k.twists,
             k.u,
             k.w_d,

@@ -41,7 +41,7 @@ class FsemSolver:
             self.cols,
             self.ncols,
             cmd.base_index,
-            cmd.embedded_mask,
+            cmd.role_codes,
             cmd.twists,
             cmd.com_velocity,
             cmd.body_angular_velocity,

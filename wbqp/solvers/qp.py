@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbqp.fast import INSIDE, RANK_TOL, SLOT_BODY, SLOT_COM, qp_resolution
+from wbqp.fast import INSIDE, RANK_TOL, SLOT_BODY, SLOT_COM, qp_resolution, qp_stack
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
 from wbqp.linalg import singular_damping
@@ -139,7 +139,7 @@ class QpSolver:
         self, kin: Kinematics, cmd: Command, x_posture: FloatArray, lb: FloatArray, ub: FloatArray
     ) -> tuple[FloatArray, int, FloatArray]:
         """`wbqp.fast.qp_resolution` on this tick: velocity, status, task residuals."""
-        return qp_resolution(
+        stack = qp_stack(
             kin.Jf,
             kin.Jcom,
             kin.positions,
@@ -152,10 +152,8 @@ class QpSolver:
             cmd.twists,
             cmd.com_velocity,
             cmd.body_angular_velocity,
-            x_posture,
-            lb,
-            ub,
         )
+        return qp_resolution(*stack, x_posture, lb, ub)
 
     def _cascade(
         self, levels: list[Level], damping: list[float], lb: FloatArray, ub: FloatArray

@@ -4,6 +4,7 @@ with footprints and support polygons, task errors, tick times. One colour per so
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -25,6 +26,13 @@ def _colour(solver: str) -> str:
     return COLOURS.get(solver, "tab:gray")
 
 
+def _save(fig: Any, path: Path) -> None:
+    """Lay the figure out, write it as a PNG and free it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def com_zmp(runs: Runs, path: Path) -> None:
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
     for solver, (rec, m) in runs.items():
@@ -43,9 +51,7 @@ def com_zmp(runs: Runs, path: Path) -> None:
     axes[0, 0].legend(fontsize=8)
     axes[1, 0].legend(fontsize=8)
     fig.suptitle("CoM and ZMP against their references")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def top_view(runs: Runs, path: Path) -> None:
@@ -81,9 +87,7 @@ def top_view(runs: Runs, path: Path) -> None:
     ax.set_ylabel("y [m]")
     ax.set_title("Top view: footprints, support polygons (dotted), ZMP and CoM")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def task_errors(runs: Runs, path: Path) -> None:
@@ -108,9 +112,7 @@ def task_errors(runs: Runs, path: Path) -> None:
         ax.set_yscale("symlog", linthresh=1e-3)
         ax.legend(fontsize=8)
     fig.suptitle("Task errors")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def tick_times(runs: Runs, path: Path) -> None:
@@ -122,9 +124,7 @@ def tick_times(runs: Runs, path: Path) -> None:
     ax.set_ylabel("tick time [us]")
     ax.set_title("Tick time per solver (median, quartiles, 5-95 %)")
     ax.set_ylim(bottom=0)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def compare_plots(runs: Runs, folder: Path) -> list[Path]:
@@ -169,6 +169,4 @@ def gains_plane(report: dict[str, float], path: Path) -> None:
     ax.set_ylabel("k_c, CoM gain [1/s]")
     ax.set_title(f"Stability regions, w_n = {w:.2f} 1/s (c_z = {report['cz']} m)")
     ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(fig, path)
