@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+import math
 import os
+import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import FrameType
 from typing import Any, TypeVar
 
 import click
@@ -14,15 +18,73 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from wbqp.control.stability import GainReport, exact_stable
+from wbqp.control.stability import GainReport
 from wbqp.errors import InputError, WbqpError
-from wbqp.record import Measures, footprint_corners, run_arrays, summary, write_json, write_npz
+from wbqp.outputs import check_outputs, is_stdout, stdout_to_stderr, write_json
+from wbqp.record import Measures, footprint_corners, run_arrays, summary, write_npz
 from wbqp.run import SOLVERS, RunRecord, run
 from wbqp.solvers.backends import available_backends
 from wbqp.taskfile import load_task
 
 out = Console()
 err = Console(stderr=True)
+
+
+class RunStoppedError(WbqpError):
+    """A run that stopped before its end (exit code 1); its files hold the good ticks."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM: the command stops, files being written are left as they were."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class FiniteFloat(click.ParamType):  # type: ignore[type-arg]
+    """A finite number, optionally > `above` (NaN and inf refused)."""
+
+    name = "number"
+
+    def __init__(self, above: float | None = None) -> None:
+        self.above = above
+
+    def convert(
+        self, value: Any, param: click.Parameter | None, ctx: click.Context | None
+    ) -> float:
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(x):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        if self.above is not None and not x > self.above:
+            self.fail(f"{value!r} is not above {self.above:g}", param, ctx)
+        return x
+
+
+@contextlib.contextmanager
+def console_off_stdout(json_path: Path | None) -> Iterator[None]:
+    """With `--json -`, everything else (tables, messages, meshcat's URL) on stderr."""
+    if not is_stdout(json_path):
+        yield
+        return
+    saved = out.file
+    out.file = sys.stderr
+    try:
+        with stdout_to_stderr(True):
+            yield
+    finally:
+        out.file = saved
+
+
+def check_view(view: dict[str, Any]) -> None:
+    """The viewer's options make sense before anything runs: --viz-url answers."""
+    if view["viz_url"]:
+        from wbqp.viz.viewer import check_viewer_url
+
+        check_viewer_url(view["viz_url"])
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -60,7 +122,6 @@ def execute(
     task_path: Path, solver: str, show_progress: bool = True, qp_backend: str | None = None
 ) -> tuple[RunRecord, Measures, dict[str, Any]]:
     task, robot = load_task(task_path)
-    warn_gains(task_path, task.controller.kp, task.controller.kc)
     if qp_backend is not None:
         if qp_backend not in available_backends():
             choices = ", ".join(available_backends())
@@ -71,7 +132,7 @@ def execute(
         rec = run(task, robot, solver)
     else:
         with bar:
-            job = bar.add_task(f"{solver} {task_path.name}", total=None)
+            job = bar.add_task(escape(f"{solver} {task_path.name}"), total=None)
             rec = run(
                 task, robot, solver, progress=lambda k, n: bar.update(job, completed=k, total=n)
             )
@@ -117,13 +178,13 @@ def report_unmet(s: dict[str, Any]) -> None:
     """Say which tasks were not met, by how much, and which limits were active."""
     for name, info in s["unmet_tasks"].items():
         out.print(
-            f"[yellow]not met[/] ({s['solver']}): {name}, largest velocity residual "
+            f"[yellow]not met[/] ({s['solver']}): {escape(name)}, largest velocity residual "
             f"{info['max_residual']:.3g} (m/s or rad/s) over {info['ticks']} ticks"
         )
     if s["failures"]:
         out.print(
             f"[red]{s['failures']} failed ticks[/] ({s['solver']}, held still), "
-            f"first at {s['first_failure']}"
+            f"first at {escape(s['first_failure'])}"
         )
     if s["active_limits"]:
         joints = ", ".join(f"{j} ({n} ticks)" for j, n in s["active_limits"].items())
@@ -168,10 +229,10 @@ def show(
 
     if html_path is not None:
         write_html(track, html_path)
-        out.print(f"recording: {html_path}")
+        out.print(f"recording: {escape(str(html_path))}")
     if viz or viz_url:
         vis = open_viewer(viz_url)
-        out.print(f"meshcat: {vis.url()}", soft_wrap=True)
+        out.print(f"meshcat: {escape(vis.url())}", soft_wrap=True)
         play(track, vis, speed)
         if hold:
             out.print("holding the viewer open; Ctrl-C ends")
@@ -187,7 +248,10 @@ def show(
 @click.option(
     "--solver", type=click.Choice(SOLVERS), default="qp", show_default=True, help="resolution"
 )
-@click.option("--qp-backend", help="proxsuite or a qpsolvers solver (overrides qp.backend)")
+@click.option(
+    "--qp-backend",
+    help="daqp (default), proxsuite or another qpsolvers solver (overrides qp.backend)",
+)
 @click.option("--out", "out_path", type=click.Path(path_type=Path), help="write the run (npz)")
 @json_option("write the summary (JSON; - for stdout)")
 @click.option("--quiet", is_flag=True, help="no summary table")
@@ -204,28 +268,34 @@ def run_command(
     **view: Any,
 ) -> None:
     """Run TASK with one solver; write the npz and JSON of docs/run-output.md."""
-    rec, measures, s = execute(task, solver, not quiet, qp_backend)
-    if out_path is not None:
-        write_npz(out_path, rec, measures)
+    html_path = view["html_path"]
+    check_outputs(
+        {"--out": out_path, "--json": json_path, "--html": html_path}, {"--plots": plots_dir}
+    )
+    check_view(view)
+    view["viz"] = view["viz"] or bool(view["viz_url"])
+    with console_off_stdout(json_path):
+        rec, measures, s = execute(task, solver, not quiet, qp_backend)
+        if out_path is not None:
+            write_npz(out_path, rec, measures)
+        if plots_dir is not None:
+            from wbqp.viz.plots import compare_plots
+
+            compare_plots({solver: (rec, measures)}, plots_dir)
     write_json(json_path, s)
-    if plots_dir is not None:
-        from wbqp.viz.plots import compare_plots
+    with console_off_stdout(json_path):
+        if view["viz"] or html_path is not None:
+            from wbqp.viz.viewer import Track
 
-        compare_plots({solver: (rec, measures)}, plots_dir)
-    if view["viz"] or view["html_path"] is not None:
-        from wbqp.viz.viewer import Track
-
-        show(
-            Track.from_arrays(rec.robot, run_arrays(rec, measures), footprint_corners(rec)), **view
-        )
-    if not quiet:
-        out.print(summary_table({solver: s}, f"{task.name} on {s['robot']}"))
-        report_unmet(s)
+            arrays = run_arrays(rec, measures)
+            show(Track.from_arrays(rec.robot, arrays, footprint_corners(rec)), **view)
+        if not quiet:
+            out.print(summary_table({solver: s}, escape(f"{task.name} on {s['robot']}")))
+            report_unmet(s)
     if rec.aborted:
-        err.print(
-            f"wbqp: the run stopped at tick {rec.ticks_done}: the solver produced non-finite rates"
+        raise RunStoppedError(
+            f"the run stopped at {rec.abort_reason}; its files hold the ticks before"
         )
-        raise click.exceptions.Exit(1)
 
 
 @app.command("compare")
@@ -239,29 +309,41 @@ def compare_command(
     task: Path, json_path: Path | None, plots_dir: Path | None, quiet: bool
 ) -> None:
     """Run TASK with qp, fsem and placo; print one table, a row per solver."""
+    check_outputs({"--json": json_path}, {"--plots": plots_dir})
     summaries: dict[str, dict[str, Any]] = {}
     records = {}
-    for solver in SOLVERS:
-        rec, measures, s = execute(task, solver, not quiet)
-        summaries[solver] = s
-        records[solver] = (rec, measures)
-    write_json(json_path, summaries)
-    if plots_dir is not None:
-        from wbqp.viz.plots import compare_plots
+    with console_off_stdout(json_path):
+        for solver in SOLVERS:
+            rec, measures, s = execute(task, solver, not quiet)
+            summaries[solver] = s
+            records[solver] = (rec, measures)
+        if plots_dir is not None:
+            from wbqp.viz.plots import compare_plots
 
-        compare_plots(records, plots_dir)
-    if not quiet:
-        out.print(summary_table(summaries, f"{task.name} on {summaries['qp']['robot']}"))
-        for s in summaries.values():
-            report_unmet(s)
+            compare_plots(records, plots_dir)
+    write_json(json_path, summaries)
+    with console_off_stdout(json_path):
+        if not quiet:
+            title = escape(f"{task.name} on {summaries['qp']['robot']}")
+            out.print(summary_table(summaries, title))
+            for s in summaries.values():
+                report_unmet(s)
+    aborted = [f"{name} at {rec.abort_reason}" for name, (rec, _) in records.items() if rec.aborted]
+    if aborted:
+        raise RunStoppedError(f"runs stopped early: {'; '.join(aborted)}")
 
 
 @app.command("gains")
-@click.option("--kp", type=float, required=True, help="ZMP gain k_p [1/s]")
-@click.option("--kc", type=float, required=True, help="CoM gain k_c [1/s]")
-@click.option("--cz", type=float, required=True, help="CoM height c_z [m]")
-@click.option("--beta", type=float, default=0.0, show_default=True, help="beta of (31)-(32)")
-@click.option("--gamma", type=float, default=0.0, show_default=True, help="gamma of (31)-(32)")
+@click.option("--kp", type=FiniteFloat(), required=True, help="ZMP gain k_p [1/s]")
+@click.option("--kc", type=FiniteFloat(), required=True, help="CoM gain k_c [1/s]")
+@click.option("--cz", type=FiniteFloat(above=0.0), required=True, help="CoM height c_z [m]")
+@click.option("--dt", type=FiniteFloat(above=0.0), help="control period [s]: the sampled loop too")
+@click.option(
+    "--beta", type=FiniteFloat(), default=0.0, show_default=True, help="beta of (31)-(32)"
+)
+@click.option(
+    "--gamma", type=FiniteFloat(), default=0.0, show_default=True, help="gamma of (31)-(32)"
+)
 @json_option("write the verdicts (JSON; - for stdout)")
 @click.option(
     "--plot", "plot_path", type=click.Path(path_type=Path), help="draw the (k_p, k_c) plane (PNG)"
@@ -270,43 +352,38 @@ def gains_command(
     kp: float,
     kc: float,
     cz: float,
+    dt: float | None,
     beta: float,
     gamma: float,
     json_path: Path | None,
     plot_path: Path | None,
 ) -> None:
     """Stability of the posture controller for gains KP, KC: the paper's condition (31)-(32),
-    what the Lyapunov bound (38) supports, and the exact condition (docs/stability.md)."""
-    if cz <= 0:
-        raise InputError(None, "--cz", f"{cz}", "a CoM height > 0 [m]")
-    report = GainReport(kp, kc, cz, beta, gamma).as_dict()
+    what the Lyapunov bound (38) supports, the exact condition, and with --dt the sampled
+    loop's (docs/stability.md)."""
+    check_outputs({"--json": json_path, "--plot": plot_path}, {})
+    report = GainReport(kp, kc, cz, beta, gamma, dt).as_dict()
     write_json(json_path, report)
     if plot_path is not None:
         from wbqp.viz.plots import gains_plane
 
         gains_plane(report, plot_path)
-    if json_path is None or str(json_path) != "-":
-        yes = {True: "[green]stable[/]", False: "[red]not shown stable[/]"}
-        w = report["omega_n"]
-        out.print(f"w_n = {w:.3f} 1/s  (c_z = {cz} m)")
-        paper, lyap = yes[report["paper_condition"]], yes[report["lyapunov_condition"]]
-        out.print(
-            f"paper (31)-(32): {paper}  (k_c > {w:.3f}, 0 < k_p < {report['paper_kp_max']:.3f})"
-        )
-        out.print(
-            f"Lyapunov (38):   {lyap}  (k_c > {w:.3f}, 0 < k_p < {report['lyapunov_kp_max']:.3f})"
-        )
-        exact = "[green]stable[/]" if report["exact_stable"] else "[red]unstable[/]"
-        out.print(f"exact (33)-(35): {exact}  (0 <= k_p < k_c)")
-
-
-def warn_gains(task: Path, kp: float, kc: float) -> None:
-    """Say before a run that its gains are outside the exact stability region."""
-    if not exact_stable(kp, kc):
-        err.print(
-            f"[yellow]warning[/]: {task}: controller gains k_p = {kp}, k_c = {kc} make the closed "
-            "loop (33)-(35) unstable (it needs 0 <= k_p < k_c): this run will diverge"
-        )
+    if is_stdout(json_path):
+        return
+    yes = {True: "[green]stable[/]", False: "[red]not shown stable[/]"}
+    w = report["omega_n"]
+    out.print(f"w_n = {w:.3f} 1/s  (c_z = {cz} m)")
+    paper, lyap = yes[report["paper_condition"]], yes[report["lyapunov_condition"]]
+    out.print(f"paper (31)-(32): {paper}  (k_c > {w:.3f}, 0 < k_p < {report['paper_kp_max']:.3f})")
+    out.print(
+        f"Lyapunov (38):   {lyap}  (k_c > {w:.3f}, 0 < k_p < {report['lyapunov_kp_max']:.3f})"
+    )
+    exact = "[green]stable[/]" if report["exact_stable"] else "[red]unstable[/]"
+    out.print(f"exact (33)-(35): {exact}  (0 <= k_p < k_c)")
+    if dt is not None:
+        verdict = "[green]stable[/]" if report["discrete_stable"] else "[red]unstable[/]"
+        why = report["discrete_reason"] or "k_c dt < 2 and (k_c - k_p) dt < 2 + 4 k_p/(w_n^2 dt)"
+        out.print(f"sampled at {dt:g} s: {verdict}  ({escape(why)})")
 
 
 @app.command("replay")
@@ -316,17 +393,11 @@ def replay_command(run_file: Path, **view: Any) -> None:
     """Replay a saved run (RUN.npz of `wbqp run --out`) in meshcat or as HTML."""
     from wbqp.viz.viewer import Track
 
-    if not run_file.is_file():
-        raise InputError(run_file, "", "no such file", "a run written by `wbqp run --out`")
-    try:
-        track = Track.from_npz(run_file)
-    except (KeyError, ValueError, OSError) as exc:
-        raise InputError(
-            run_file, "", f"an unreadable run ({exc})", "a run written by `wbqp run --out`"
-        ) from None
     if not (view["viz"] or view["viz_url"] or view["html_path"]):
-        raise InputError(None, "replay", "neither --viz nor --html", "one of them")
-    show(track, **view)
+        raise InputError(None, "replay", "neither --viz, --viz-url nor --html", "one of them")
+    check_outputs({"--html": view["html_path"]}, {})
+    check_view(view)
+    show(Track.from_npz(run_file), **view)
 
 
 @app.command("bench")
@@ -336,6 +407,7 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
     """Tick times of qp (each backend), fsem, placo and the kinematics floor, same stacks."""
     from wbqp.bench import bench
 
+    check_outputs({"--json": json_path}, {})
     bar = _progress(True)
     if bar is None:
         result = bench(quick=quick)
@@ -344,7 +416,7 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
             job = bar.add_task("bench", total=None)
             result = bench(quick=quick, progress=lambda what: bar.update(job, description=what))
     write_json(json_path, result)
-    if json_path is not None and str(json_path) == "-":
+    if is_stdout(json_path):
         return
     for name, row in result["stacks"].items():
         table = Table(title=name)
@@ -370,17 +442,27 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
         out.print(f"[yellow]{escape(where)}[/]: {'; '.join(problems)}")
 
 
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise Interrupted(signum)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code."""
+    """Entry point of the console script; returns the exit code (docs/run-output.md): 0 done,
+    1 a run that stopped early or an internal error, 2 bad input, 130/143 interrupted."""
+    handlers = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        app.main(args=argv, prog_name="wbqp", standalone_mode=False)
+        code = app.main(args=argv, prog_name="wbqp", standalone_mode=False)
+        return code if isinstance(code, int) else 0
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except click.ClickException as exc:
-        exc.show()
+        print(f"wbqp: {exc.format_message()}", file=sys.stderr)
         return exc.exit_code
-    except click.exceptions.Abort:
-        return 130
+    except (click.exceptions.Abort, Interrupted) as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        name = signal.Signals(signum).name
+        print(f"wbqp: interrupted ({name}); no partial file left", file=sys.stderr)
+        return 128 + signum
     except InputError as exc:
         print(f"wbqp: {exc}", file=sys.stderr)
         return 2
@@ -390,12 +472,13 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a bug: say so in one line unless asked for the traceback
         if os.environ.get("WBQP_DEBUG"):
             raise
-        print(
-            f"wbqp: internal error: {type(exc).__name__}: {exc} (WBQP_DEBUG=1 shows the traceback)",
-            file=sys.stderr,
-        )
+        first = str(exc).splitlines()[0][:200] if str(exc) else ""
+        hint = "WBQP_DEBUG=1 shows the traceback"
+        print(f"wbqp: internal error: {type(exc).__name__}: {first} ({hint})", file=sys.stderr)
         return 1
-    return 0
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

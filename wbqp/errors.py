@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import reprlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
+from pydantic_core import PydanticCustomError
 
 
 class WbqpError(Exception):
@@ -22,6 +24,7 @@ class InputError(WbqpError):
         super().__init__(f"{where}{field}found {found}; expected {expected}")
         self.file = file
         self.path = path
+        self.found = found
 
 
 class TaskFileError(InputError):
@@ -30,6 +33,14 @@ class TaskFileError(InputError):
 
 class RobotConfigError(InputError):
     """A robot config in robots/ that does not match its URDF."""
+
+
+def field_error(where: str, found: str, expected: str) -> PydanticCustomError:
+    """A validator's error about the field at `where` (a path such as `phases[0].walk`), not
+    the model it runs on: `from_validation` reports it there."""
+    return PydanticCustomError(
+        "field", "{expected}", {"where": where, "found": found, "expected": expected}
+    )
 
 
 def field_path(loc: Sequence[int | str]) -> str:
@@ -43,8 +54,13 @@ def field_path(loc: Sequence[int | str]) -> str:
     return out
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring = 2, 4, 4, 40
+
+
 def _short(value: Any) -> str:
-    text = repr(value)
+    """A bounded repr: never renders more than a few items of a (possibly huge) input."""
+    text = _REPR.repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
@@ -56,14 +72,20 @@ def from_validation(
 ) -> InputError:
     """Turn the first error of a pydantic ValidationError into a one-line InputError.
 
-    `tags` are union tags pydantic puts in the location; they are not field names.
+    `tags` are union tags pydantic puts in the location, after a list index; they are not
+    field names (a walk phase's location is `phases, 0, walk, walk, ...`: tag, then field).
     """
     errors = exc.errors(include_url=False)
     err = errors[0]
-    loc = [p for p in err["loc"] if p not in tags]
+    raw = err["loc"]
+    loc = [
+        p for i, p in enumerate(raw) if not (p in tags and i > 0 and isinstance(raw[i - 1], int))
+    ]
     extra = len(errors) - 1
     more = f" (and {extra} more error{'s' if extra > 1 else ''})" if extra else ""
     ctx = err.get("ctx") or {}
+    if err["type"] == "field":
+        return cls(file, ctx["where"], ctx["found"], ctx["expected"] + more)
     if err["type"] == "unknown_key":
         return cls(file, field_path(loc), f"unknown key {ctx['key']!r}", ctx["allowed"] + more)
     if err["type"] == "missing":

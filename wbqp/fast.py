@@ -168,14 +168,19 @@ def columns(J: np.ndarray, cols: np.ndarray, n: int) -> np.ndarray:
 
 @njit(cache=True)
 def lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with A x = b for a small square A, by Gaussian elimination with partial pivoting."""
+    """x with A x = b for a small square A, by Gaussian elimination with partial pivoting;
+    NaN where A is singular to working precision (a pivot under 1e-13 of A's largest entry)."""
     n = len(b)
     M, x = A.copy(), b.copy()
+    tiny = 1e-13 * np.max(np.abs(A)) if n else 0.0
     for k in range(n):
         pivot = k
         for i in range(k + 1, n):
             if abs(M[i, k]) > abs(M[pivot, k]):
                 pivot = i
+        if not abs(M[pivot, k]) > tiny:  # also NaN
+            x[:] = np.nan
+            return x
         if pivot != k:
             for j in range(n):
                 M[k, j], M[pivot, j] = M[pivot, j], M[k, j]

@@ -7,7 +7,7 @@ central differences, limits from the URDF.
 
 from __future__ import annotations
 
-import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +15,9 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.control.stability import exact_stable, iss_bounds, lyapunov_condition, omega_n
-from wbqp.robot import FEET, LIMBS, FloatArray
+from wbqp.errors import InputError
+from wbqp.outputs import write_atomic
+from wbqp.robot import FEET, LIMBS, FloatArray, Robot, load_robot
 from wbqp.run import RunRecord
 from wbqp.zmp import ZmpMeter, signed_margin, support_polygon
 
@@ -115,6 +117,7 @@ def summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
         "max_phase_end_com_error_m": com_end,
         "max_zmp_error_m": float(np.max(np.linalg.norm(m.zmp - rec.zmp_ref, axis=1))),
         "aborted": bool(rec.aborted),
+        "abort_reason": rec.abort_reason,
         "unmet_tasks": {
             name: {"max_residual": float(r), "ticks": rec.unmet_ticks[name]}
             for name, r in rec.unmet.items()
@@ -166,12 +169,17 @@ def run_arrays(rec: RunRecord, m: Measures) -> dict[str, np.ndarray]:
         e_p=m.e_p,
         V=m.V,
         eps=rec.eps,
+        aborted=np.array(rec.aborted),
+        abort_reason=np.array(rec.abort_reason),
+        robot_config=np.array(str(robot.file.resolve())),
     )
 
 
 def write_npz(path: Path, rec: RunRecord, m: Measures) -> None:
+    """The run's arrays as an npz at exactly `path`, written whole or not at all."""
+    arrays = run_arrays(rec, m)
     savez: Any = np.savez  # numpy types its keywords as allow_pickle
-    savez(path, **run_arrays(rec, m))
+    write_atomic(path, lambda f: savez(f, **arrays))
 
 
 def footprint_corners(rec: RunRecord) -> FloatArray:
@@ -184,12 +192,46 @@ def footprint_corners(rec: RunRecord) -> FloatArray:
     return np.array(corners) if corners else np.zeros((0, 4, 3))
 
 
-def write_json(path: Path | None, data: Any) -> None:
-    """Write `data` as JSON to `path`, or to standard output when `path` is '-'."""
-    text = json.dumps(data, indent=2)
-    if path is None:
-        return
-    if str(path) == "-":
-        print(text)
-    else:
-        path.write_text(text + "\n")
+# what `read_run` needs of an npz, with each array's number of dimensions
+RUN_ARRAYS = {"t": 1, "q": 2, "com": 2, "zmp": 2, "zmp_ref": 2, "support": 2, "target_ref": 3}
+
+
+def read_run(path: Path) -> tuple[Robot, dict[str, np.ndarray]]:
+    """A run written by `wbqp run --out`, checked before use: an npz without pickled data,
+    with the arrays of a run of the robot it names (found by its config file, else by name),
+    of consistent shapes and finite. Anything else raises InputError."""
+
+    def bad(found: str) -> InputError:
+        return InputError(path, "", found, "a run written by `wbqp run --out`")
+
+    if not path.is_file():
+        raise bad("no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        raise bad(f"a file that is not a readable npz ({type(exc).__name__})") from None
+    missing = [k for k in (*RUN_ARRAYS, "robot", "joint_names") if k not in arrays]
+    if missing:
+        raise bad(f"an npz without {', '.join(missing)}")
+    config = str(arrays.get("robot_config", ""))
+    name = config if config and Path(config).is_file() else str(arrays["robot"])
+    try:
+        robot = load_robot(name)
+    except InputError as exc:
+        robot_name = str(arrays["robot"])[:40]
+        raise bad(f"a run of robot {robot_name!r}, which cannot be loaded ({exc})") from None
+    T = len(arrays["t"])
+    for key, ndim in RUN_ARRAYS.items():
+        a = arrays[key]
+        if a.ndim != ndim or len(a) != T or a.dtype.kind not in "fb":
+            raise bad(f"an array {key!r} of shape {a.shape} and type {a.dtype}")
+        if key != "target_ref" and not np.all(np.isfinite(a)):  # target_ref: NaN for none
+            raise bad(f"non-finite values in {key!r}")
+    if T == 0 or arrays["q"].shape[1] != robot.full_model.nq:
+        raise bad(
+            f"q of shape {arrays['q'].shape}, not (T, {robot.full_model.nq}) for {robot.name}"
+        )
+    if tuple(str(n) for n in arrays["joint_names"]) != robot.full_joint_names:
+        raise bad(f"joint names that are not {robot.name}'s")
+    return robot, arrays

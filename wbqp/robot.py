@@ -183,9 +183,14 @@ class Robot:
                 file, "urdf", repr(config.urdf), "a URDF inside example-robot-data"
             )
         self.package_dirs = [str(models_share())]
-        self.full_model: pin.Model = pin.buildModelFromUrdf(
-            str(self.urdf_path), pin.JointModelFreeFlyer()
-        )
+        try:
+            self.full_model: pin.Model = pin.buildModelFromUrdf(
+                str(self.urdf_path), pin.JointModelFreeFlyer()
+            )
+        except (ValueError, RuntimeError) as exc:
+            raise RobotConfigError(
+                file, "urdf", f"{config.urdf!r}, which pinocchio cannot read ({exc})", "a URDF"
+            ) from None
         full = self.full_model
         q_full = self._nominal_full(file)
         self.locked_joints = tuple(dict.fromkeys([*config.locked_joints, *extra_locked]))
@@ -218,6 +223,7 @@ class Robot:
         self._full_q_idx = np.concatenate(full_idx)
         self.full_joint_names = tuple(full.names[j] for j in range(2, full.njoints))
         self.q_nominal = self._place_on_ground(file, self.reduce_configuration(q_full))
+        self.nominal_com = pin.centerOfMass(model, model.createData(), self.q_nominal).copy()
 
     # ---------------------------------------------------------------- construction
     def _check_joint(self, file: Path, path: str, name: str) -> None:

@@ -37,6 +37,7 @@ from wbqp.tick import make_tick
 from wbqp.zmp import ZmpMeter
 
 SOLVERS = ("qp", "fsem", "placo")
+MAX_BASE_DISTANCE_M = 1000.0  # a base farther from the origin than this: the run diverged
 
 
 def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
@@ -80,6 +81,12 @@ class RunRecord:
     active_limits: dict[str, int] = field(default_factory=dict)  # joint -> ticks on a limit
     cascade_ticks: int = 0  # ticks where the QP cascade ran
     failure: str = ""  # what the solver said at the first failed tick
+    abort_reason: str = ""  # why the run stopped early, with the tick
+
+    def abort(self, tick: int, cause: str) -> None:
+        """Stop the run at `tick` for `cause`: the ticks before it are kept."""
+        self.aborted = True
+        self.abort_reason = f"tick {tick} (t = {tick * self.scenario.dt:.3f} s): {cause}"
 
     def truncate(self, n: int) -> None:
         """Keep the first n samples of every per-tick array."""
@@ -155,7 +162,11 @@ def run(
         eps = disturbance.at(k * dt)
         rec.eps[k] = eps
         start = time.perf_counter()
-        q_next, sol = tick(kin, refs, p, c_ddot, eps)
+        try:
+            q_next, sol = tick(kin, refs, p, c_ddot, eps)
+        except ZeroDivisionError:  # a compiled kernel met a singular matrix
+            rec.abort(k, "a division by zero in a compiled kernel (a singular configuration)")
+            break
         rec.tick_time[k + 1] = elapsed + time.perf_counter() - start
         elapsed = 0.0
         if not sol.ok:
@@ -168,7 +179,10 @@ def run(
         for joint in sol.active:
             rec.active_limits[joint] = rec.active_limits.get(joint, 0) + 1
         if not np.all(np.isfinite(q_next)):
-            rec.aborted = True
+            rec.abort(k, "a non-finite configuration (a support leg or the solver singular)")
+            break
+        if np.max(np.abs(q_next[:3])) > MAX_BASE_DISTANCE_M:
+            rec.abort(k, f"the base more than {MAX_BASE_DISTANCE_M:g} m away (the run diverged)")
             break
         q = q_next
         rec.q[k + 1] = q

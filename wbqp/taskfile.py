@@ -7,6 +7,7 @@ expected. Shape and types are checked by pydantic; names and reach against the U
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -14,7 +15,8 @@ import numpy as np
 import pinocchio as pin
 from pydantic import Discriminator, Field, Strict, Tag, model_validator
 
-from wbqp.errors import RobotConfigError, TaskFileError
+from wbqp.control.stability import discrete_instability, omega_n
+from wbqp.errors import RobotConfigError, TaskFileError, field_error
 from wbqp.robot import (
     FEET,
     FootName,
@@ -27,20 +29,35 @@ from wbqp.robot import (
 )
 from wbqp.schema import StrictModel, read_yaml, validate
 
-Num = Annotated[float, Strict()]
-PositiveNum = Annotated[float, Strict(), Field(gt=0)]
-NonNegativeNum = Annotated[float, Strict(), Field(ge=0)]
-Vec3 = Annotated[list[Num], Field(min_length=3, max_length=3)]  # [x, y, z]
+
+def within(lo: float, hi: float, lo_open: bool = False) -> Any:
+    """A finite number in [lo, hi] ((lo, hi] if lo_open): NaN and inf refused."""
+    if lo_open:
+        return Field(allow_inf_nan=False, gt=lo, le=hi)
+    return Field(allow_inf_nan=False, ge=lo, le=hi)
+
+
+# Every number of a task file is finite and bounded (docs/task-files.md, "Limits").
+Real = Annotated[float, Strict()]  # a YAML number (ints accepted), not a string
+Length = Annotated[Real, within(-10.0, 10.0)]  # [m]
+Angle = Annotated[Real, within(-2 * math.pi, 2 * math.pi)]  # [rad]
+Gain = Annotated[Real, within(0.0, 1000.0)]  # [1/s]
+PositiveGain = Annotated[Real, within(0.0, 1000.0, lo_open=True)]  # [1/s]
+Duration = Annotated[Real, within(0.0, 3600.0, lo_open=True)]  # [s]
+Vec3 = Annotated[list[Length], Field(min_length=3, max_length=3)]  # [x, y, z] [m]
+RotationVector = Annotated[list[Angle], Field(min_length=3, max_length=3)]  # [rad]
 Flag = Annotated[bool, Strict()]
 Support = Literal["double", "left", "right"]
+MAX_TICKS = 200_000  # per run: 1000 s at 200 Hz, and about 250 MB of recording for Talos
+MAX_STEPS = 1000  # per walk phase
 
 
 class ControllerConfig(StrictModel):
     """Posture controller, Eq. (30): u = c_d' - kp e_p + kc e_c."""
 
-    kp: NonNegativeNum = 1.0  # ZMP gain k_p [1/s]
-    kc: PositiveNum = 6.0  # CoM gain k_c [1/s]
-    task_gain: PositiveNum = 20.0  # addition: feedback on limb and body pose errors [1/s]
+    kp: Gain = 1.0  # ZMP gain k_p [1/s]
+    kc: PositiveGain = 6.0  # CoM gain k_c [1/s]
+    task_gain: PositiveGain = 20.0  # addition: feedback on limb and body pose errors [1/s]
 
 
 class LimitsConfig(StrictModel):
@@ -51,17 +68,18 @@ class LimitsConfig(StrictModel):
 class QpConfig(StrictModel):
     """Addition: the QP resolution (docs/qp.md)."""
 
-    backend: Annotated[str, Strict()] = "proxsuite"  # proxsuite | a qpsolvers solver name
-    posture_gain: NonNegativeNum = 1.0  # pull towards the nominal posture, lowest level [1/s]
+    backend: Annotated[str, Strict()] = "daqp"  # daqp | proxsuite | another qpsolvers solver
+    posture_gain: Gain = 1.0  # pull towards the nominal posture, lowest level [1/s]
     unconstrained_first: Flag = True  # exact shortcut when no limit would be crossed
     warm_start: Flag = False  # proxsuite: start from the previous tick's result
 
 
 class DisturbanceConfig(StrictModel):
-    amplitude: NonNegativeNum = 0.0  # bound on |eps| [m/s]
-    rate: NonNegativeNum = 0.0  # bound on |d eps/dt| [m/s^2]
-    seed: Annotated[int, Strict()] = 0
-    stop_at: PositiveNum | None = None  # addition: eps = 0 from this time on [s]
+    amplitude: Annotated[Real, within(0.0, 10.0)] = 0.0  # bound on |eps| [m/s]
+    rate: Annotated[Real, within(0.0, 1000.0)] = 0.0  # bound on |d eps/dt| [m/s^2]
+    seed: Annotated[int, Strict(), Field(ge=0, lt=2**63)] = 0
+    # addition: eps = 0 from this time on [s]
+    stop_at: Annotated[Real, within(0.0, 1e6, lo_open=True)] | None = None
 
 
 class ComMotion(StrictModel):
@@ -76,7 +94,7 @@ class ComMotion(StrictModel):
 
 
 class BodyMotion(StrictModel):
-    rotation: Vec3 = Field(
+    rotation: RotationVector = Field(
         default_factory=lambda: [0.0, 0.0, 0.0]
     )  # rotation vector [rad], world frame, from phase start
 
@@ -86,11 +104,11 @@ class Target(StrictModel):
     offset: Vec3 = Field(
         default_factory=lambda: [0.0, 0.0, 0.0]
     )  # [m] world, from the limb frame at phase start
-    rotation: Vec3 | None = None  # rotation vector [rad], world frame; None: hold orientation
+    rotation: RotationVector | None = None  # [rad] world frame; None: hold orientation
 
 
 class MotionPhase(StrictModel):
-    duration: PositiveNum  # [s]
+    duration: Duration  # [s]
     support: Support = "double"
     com: ComMotion | None = None
     body: BodyMotion | None = None
@@ -101,11 +119,11 @@ class MotionPhase(StrictModel):
 
 
 class WalkConfig(StrictModel):
-    distance: Num  # [m] forward along the initial heading
-    step_length: PositiveNum  # [m] longest step
-    step_height: NonNegativeNum = 0.04  # [m] swing foot apex
-    single_support_time: PositiveNum = 0.7  # [s]
-    double_support_time: PositiveNum = 0.1  # [s]
+    distance: Annotated[Real, within(-100.0, 100.0)]  # [m] along the initial heading
+    step_length: Annotated[Real, within(0.01, 2.0)]  # [m] longest step
+    step_height: Annotated[Real, within(0.0, 0.5)] = 0.04  # [m] swing foot apex
+    single_support_time: Annotated[Real, within(0.0, 60.0, lo_open=True)] = 0.7  # [s]
+    double_support_time: Annotated[Real, within(0.0, 60.0, lo_open=True)] = 0.1  # [s]
 
 
 class WalkPhase(StrictModel):
@@ -127,7 +145,7 @@ REACH_SLACK_M = 0.15
 class TaskFile(StrictModel):
     name: str | None = None
     robot: Annotated[str, Strict()]
-    dt: PositiveNum  # control period [s]
+    dt: Annotated[Real, within(0.0, 0.1, lo_open=True)]  # control period [s]
     lock_joints: list[Annotated[str, Strict()]] = Field(default_factory=list)
     base_limb: FootName = "left_foot"
     controller: ControllerConfig = ControllerConfig()
@@ -140,6 +158,37 @@ class TaskFile(StrictModel):
     def duration(self) -> float:
         """Total duration [s] of the motion phases (walk phases add their own)."""
         return sum(p.duration for p in self.phases if isinstance(p, MotionPhase))
+
+    @model_validator(mode="after")
+    def _budget(self) -> TaskFile:
+        """dt resolves every phase and walk segment; ticks and footsteps stay in budget."""
+        from wbqp.planning.footsteps import step_count, walk_duration
+
+        ticks = 0
+        for p, phase in enumerate(self.phases):
+            if isinstance(phase, MotionPhase):
+                times = {f"phases[{p}].duration": phase.duration}
+                duration = phase.duration
+            else:
+                w, where = phase.walk, f"phases[{p}].walk"
+                steps = step_count(w)
+                if steps > MAX_STEPS:
+                    raise field_error(where, f"{steps} steps", f"at most {MAX_STEPS} per walk")
+                times = {
+                    f"{where}.single_support_time": w.single_support_time,
+                    f"{where}.double_support_time": w.double_support_time,
+                }
+                duration = walk_duration(w)
+            for where, value in times.items():
+                if value < 2 * self.dt:
+                    raise field_error(
+                        where, f"{value} s", f"at least two ticks of dt = {self.dt} s"
+                    )
+            ticks += max(1, round(duration / self.dt))
+        if ticks > MAX_TICKS:
+            found = f"{ticks} ticks of dt = {self.dt} s"
+            raise field_error("phases", found, f"at most {MAX_TICKS} ticks in a run")
+        return self
 
 
 def load_task(path: str | Path) -> tuple[TaskFile, Robot]:
@@ -161,8 +210,40 @@ def load_task(path: str | Path) -> tuple[TaskFile, Robot]:
         ) from None
     check_against_robot(task, robot, path)
     if task.lock_joints:
-        robot = load_robot(task.robot, tuple(task.lock_joints))
+        try:
+            robot = load_robot(task.robot, tuple(task.lock_joints))
+        except RobotConfigError as exc:
+            raise TaskFileError(
+                path,
+                "lock_joints",
+                f"{task.lock_joints}, with which the robot cannot stand ({exc.found})",
+                "joints whose locking leaves both feet able to lie flat",
+            ) from None
+    check_gains(task, robot, path)
     return task, robot
+
+
+def check_gains(task: TaskFile, robot: Robot, path: Path) -> None:
+    """Gains that make the sampled loops diverge at the task's dt are bad input: the posture
+    law (wbqp.control.stability, 4.) at the nominal CoM height, and the first-order feedback
+    e_{k+1} = (1 - g dt) e_k of the task and posture gains, stable for g dt < 2."""
+    c = task.controller
+    why = discrete_instability(c.kp, c.kc, omega_n(robot.nominal_com[2]), task.dt)
+    if why is not None:
+        raise TaskFileError(
+            path,
+            "controller",
+            f"gains unstable at dt = {task.dt} s: {why}",
+            "gains inside the sampled stability region (`wbqp gains --dt`)",
+        )
+    for where, gain in (
+        ("controller.task_gain", c.task_gain),
+        ("qp.posture_gain", task.qp.posture_gain),
+    ):
+        if gain * task.dt >= 2.0:
+            raise TaskFileError(
+                path, where, f"{gain} (gain x dt = {gain * task.dt:.3g})", "gain x dt below 2"
+            )
 
 
 def check_against_robot(task: TaskFile, robot: Robot, path: Path) -> None:

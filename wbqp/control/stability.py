@@ -20,6 +20,19 @@ the erratum of (33) (a second derivative, as (36) uses it):
    coefficients positive; k_p = 0 leaves e_c' = -k_c e_c - eps). No condition on k_c against
    w: (31) asks for k_c > w only to make V positive definite.
 
+4. The sampled loop (`discrete_instability`): what wbqp runs at the task's dt. Per tick the
+   CoM moves by u dt and the law is solved for the ZMP of the current tick,
+   p_k = c_k - (u_k - u_{k-1}) / (w^2 dt) (wbqp.control.posture). With b = k_p / (w^2 dt),
+       u_k = ((k_p - k_c) c_k + b u_{k-1}) / (1 + b),   c_{k+1} = c_k + u_k dt,
+   (errors against the references, which obey the same recursion), a linear map of
+   (c_k, u_{k-1}) with trace 1 + ((k_p - k_c) dt + b) / (1 + b) and determinant b / (1 + b).
+   Jury's test on z^2 - tr z + det: stable exactly when
+       0 <= k_p < k_c   and   (k_c - k_p) dt < 2 + 4 k_p / (w^2 dt).
+   Vertically (u_z = c_d,z' + k_c e_c,z, no ZMP term) the loop is stable when k_c dt < 2,
+   which implies the second horizontal condition: the sampled loop is stable exactly when
+   0 <= k_p < k_c and k_c dt < 2. The continuous condition 3. is necessary, not sufficient:
+   k_p = 1, k_c = 450 passes it and diverges at dt = 5 ms.
+
 Ultimate bound (the ISS estimate of (38)). With
     q_c = (k_c - alpha^2)(k_c^2 - w^2),   q_p = k_p (w^2 - (k_p + gamma^2) k_c - beta^2) > 0,
     r = (k_c^2 - w^2)/(4 alpha^2) + k_p k_c/(4 gamma^2),   s = k_p / (4 beta^2),
@@ -68,6 +81,17 @@ def exact_stable(kp: float, kc: float) -> bool:
     return 0.0 <= kp < kc
 
 
+def discrete_instability(kp: float, kc: float, w: float, dt: float) -> str | None:
+    """Why the sampled closed loop (module docstring, 4.) diverges at period dt [s], or None
+    when it is exponentially stable. `w` [1/s] enters only the implied horizontal bound."""
+    if not exact_stable(kp, kc):
+        return f"k_p = {kp:g} and k_c = {kc:g} need 0 <= k_p < k_c"
+    if kc * dt >= 2.0:
+        return f"k_c dt = {kc * dt:.3g} needs to be below 2 (the vertical CoM loop)"
+    assert (kc - kp) * dt < 2.0 + 4.0 * kp / (w * w * dt)  # implied (docstring)
+    return None
+
+
 @dataclass(frozen=True)
 class GainReport:
     kp: float
@@ -75,9 +99,14 @@ class GainReport:
     c_z: float
     beta: float
     gamma: float
+    dt: float | None = None  # [s]: the sampled loop's verdict too
 
     def as_dict(self) -> dict[str, Any]:
         w = omega_n(self.c_z)
+        discrete: dict[str, Any] = {}
+        if self.dt is not None:
+            why = discrete_instability(self.kp, self.kc, w, self.dt)
+            discrete = {"dt": self.dt, "discrete_stable": why is None, "discrete_reason": why}
         return {
             "omega_n": w,
             "paper_condition": paper_condition(self.kp, self.kc, w, self.beta, self.gamma),
@@ -92,6 +121,7 @@ class GainReport:
             "lyapunov_kp_max": lyapunov_kp_max(self.kc, w, self.beta, self.gamma),
             "exact_region": "0 <= kp < kc",
             "kc_min_paper_and_lyapunov": w,
+            **discrete,
         }
 
 

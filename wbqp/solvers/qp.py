@@ -68,7 +68,7 @@ class QpSolver:
     def __init__(
         self,
         robot: Robot,
-        backend: str = "proxsuite",
+        backend: str = "daqp",
         position_limits: bool = True,
         velocity_limits: bool = True,
         posture_gain: float = 1.0,

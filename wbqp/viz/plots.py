@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pinocchio as pin
 
+from wbqp.outputs import write_atomic
 from wbqp.record import Measures
 from wbqp.robot import FEET
 from wbqp.run import RunRecord
@@ -29,8 +30,10 @@ def _colour(solver: str) -> str:
 def _save(fig: Any, path: Path) -> None:
     """Lay the figure out, write it as a PNG and free it."""
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    try:
+        write_atomic(path, lambda f: fig.savefig(f, dpi=90, format="png"))
+    finally:
+        plt.close(fig)
 
 
 def com_zmp(runs: Runs, path: Path) -> None:

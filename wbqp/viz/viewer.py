@@ -9,6 +9,7 @@ runs inside the timed tick: a run is computed, then played.
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,9 +20,12 @@ import meshcat.geometry as g
 import meshcat.transformations as tf
 import numpy as np
 import pinocchio as pin
+import zmq
 from pinocchio.visualize import MeshcatVisualizer
 
-from wbqp.robot import FEET, FloatArray, Robot, load_robot
+from wbqp.errors import InputError
+from wbqp.outputs import write_atomic
+from wbqp.robot import FEET, FloatArray, Robot
 from wbqp.zmp import support_polygon
 
 AWAY = (0.0, 0.0, -100.0)  # [m] where a hidden marker waits
@@ -86,9 +90,10 @@ class Track:
 
     @classmethod
     def from_npz(cls, path: Path) -> Track:
-        with np.load(path) as data:
-            arrays = {k: data[k] for k in data.files}
-        robot = load_robot(str(arrays["robot"]))
+        """A saved run (`wbqp.record.read_run` checks it first)."""
+        from wbqp.record import read_run
+
+        robot, arrays = read_run(path)
         return cls.from_arrays(robot, arrays, arrays.get("footprints"))
 
 
@@ -174,9 +179,40 @@ def _material(name: str, opacity: float = 1.0) -> g.MeshLambertMaterial:
     return g.MeshLambertMaterial(color=COLOURS[name], opacity=opacity, transparent=opacity < 1.0)
 
 
+ZMQ_URL = re.compile(r"^tcp://[A-Za-z0-9.\-]+:[0-9]{1,5}$")
+ANSWER_S = 3.0  # how long a meshcat server has to answer [s]
+
+
+def check_viewer_url(url: str) -> None:
+    """A meshcat server answers at zmq `url` within ANSWER_S, or InputError."""
+    if not ZMQ_URL.match(url):
+        raise InputError(
+            None, "--viz-url", repr(url[:60]), "a zmq URL such as tcp://127.0.0.1:6000"
+        )
+    socket: zmq.Socket[bytes] = zmq.Context.instance().socket(zmq.REQ)
+    socket.setsockopt(zmq.LINGER, 0)
+    socket.setsockopt(zmq.RCVTIMEO, int(ANSWER_S * 1000))
+    try:
+        socket.connect(url)
+        socket.send(b"url")
+        socket.recv()
+    except zmq.ZMQError:
+        raise InputError(
+            None,
+            "--viz-url",
+            f"no meshcat server answering at {url} within {ANSWER_S:g} s",
+            "the zmq URL a running `meshcat-server` prints",
+        ) from None
+    finally:
+        socket.close()
+
+
 def open_viewer(url: str | None = None) -> meshcat.Visualizer:
     """A new meshcat server, or the one at zmq `url` (as `meshcat-server` prints it)."""
-    return meshcat.Visualizer(zmq_url=url) if url else meshcat.Visualizer()
+    if url:
+        check_viewer_url(url)
+        return meshcat.Visualizer(zmq_url=url)
+    return meshcat.Visualizer()
 
 
 def play(track: Track, vis: meshcat.Visualizer, speed: float = 1.0, fps: float = 50.0) -> None:
@@ -208,7 +244,8 @@ def write_html(track: Track, path: Path, fps: int = 30) -> Path:
             with animation.at_frame(vis, frame) as target:
                 scene.show(k, target)
         vis.set_animation(animation, play=True, repetitions=1)
-        path.write_text(vis.static_html())
+        html = vis.static_html().encode()
+        write_atomic(path, lambda f: f.write(html))
     finally:
         vis.delete()
         _close(vis)
