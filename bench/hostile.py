@@ -195,7 +195,7 @@ def run_case(case: Case, timeout: float, run_file: Path) -> tuple[bool, str]:
         start = time.monotonic()
         try:
             p = subprocess.run(
-                [sys.executable, "-m", "wbqp.cli", *args],
+                [sys.executable, "-m", "wbqp", *args],
                 capture_output=True,
                 text=True,
                 timeout=timeout,
@@ -247,7 +247,7 @@ def main() -> None:
         task = Path(tmp) / "t.yaml"
         task.write_text(HEAD + REACH % "[0.1,0,0]")
         subprocess.run(
-            [sys.executable, "-m", "wbqp.cli", "run", str(task), "--quiet", "--out", str(run_file)],
+            [sys.executable, "-m", "wbqp", "run", str(task), "--quiet", "--out", str(run_file)],
             check=True,
         )
         failed = 0

@@ -101,7 +101,114 @@ CASES = [
         ["reach"],
     ),
     ("no phases", ("phases:", "phases: []\nold:"), "", []),
+    # numbers: finite and bounded (docs/task-files.md, "Limits")
+    (
+        "nan offset",
+        ("[0.1, 0, 0.05]", "[.nan, 0, 0.05]"),
+        "phases[0].targets[0].offset[0]",
+        ["finite"],
+    ),
+    ("inf com", ("[0, 0, -0.02]", "[0, .inf, 0]"), "phases[0].com.offset[1]", ["finite"]),
+    (
+        "nan rotation",
+        ("support: double", "support: double\n    body: {rotation: [.nan, 0, 0]}"),
+        "phases[0].body.rotation[0]",
+        ["finite"],
+    ),
+    (
+        "rotation of many turns",
+        ("support: double", "support: double\n    body: {rotation: [0, 0, 100]}"),
+        "phases[0].body.rotation[2]",
+        ["6.28"],
+    ),
+    ("inf kc", ("dt: 0.005", "dt: 0.005\ncontroller: {kc: .inf}"), "controller.kc", ["finite"]),
+    (
+        "inf disturbance",
+        ("dt: 0.005", "dt: 0.005\ndisturbance: {amplitude: .inf}"),
+        "disturbance.amplitude",
+        ["finite"],
+    ),
+    ("negative seed", ("dt: 0.005", "dt: 0.005\ndisturbance: {seed: -1}"), "disturbance.seed", []),
+    ("inf duration", ("duration: 1.0", "duration: .inf"), "phases[0].duration", ["finite"]),
+    ("dt inf", ("dt: 0.005", "dt: .inf"), "dt", ["finite"]),
+    ("dt too long", ("dt: 0.005", "dt: 10"), "dt", ["0.1"]),
+    (
+        "phase under two ticks",
+        ("duration: 1.0", "duration: 0.008"),
+        "phases[0].duration",
+        ["two ticks"],
+    ),
+    ("tick budget: tiny dt", ("dt: 0.005", "dt: 1.0e-9"), "phases", ["ticks", "200000"]),
+    ("tick budget: long phase", ("duration: 1.0", "duration: 3000"), "phases", ["ticks"]),
+    # YAML: duplicate keys, YAML 1.2 numbers
+    ("duplicate key", ("dt: 0.005", "dt: 0.005\ndt: 0.01"), "", ["duplicate key 'dt'", "line 4"]),
+    (
+        "yes is no boolean",
+        ("dt: 0.005", "dt: 0.005\nlimits: {position: yes}"),
+        "limits.position",
+        ["'yes'", "boolean"],
+    ),
+    # the robot cannot stand with these joints locked
+    (
+        "whole leg locked",
+        (
+            "dt: 0.005",
+            "dt: 0.005\nlock_joints: [leg_left_1_joint, leg_left_2_joint,"
+            " leg_left_3_joint, leg_left_4_joint, leg_left_5_joint, leg_left_6_joint]",
+        ),
+        "lock_joints",
+        ["cannot stand"],
+    ),
 ]
+
+WALK = """\
+robot: talos
+dt: 0.005
+phases:
+  - walk: {distance: 0.6, step_length: 0.15, single_support_time: 0.7, double_support_time: 0.1}
+"""
+WALK_CASES = [
+    ("nan distance", ("distance: 0.6", "distance: .nan"), "phases[0].walk.distance", ["finite"]),
+    ("inf distance", ("distance: 0.6", "distance: .inf"), "phases[0].walk.distance", ["finite"]),
+    ("zero step", ("step_length: 0.15", "step_length: 0"), "phases[0].walk.step_length", ["0.01"]),
+    ("tiny step", ("step_length: 0.15", "step_length: 1.0e-9"), "phases[0].walk.step_length", []),
+    ("far walk", ("distance: 0.6", "distance: 1.0e+9"), "phases[0].walk.distance", ["100"]),
+    (
+        "many steps",
+        ("distance: 0.6, step_length: 0.15", "distance: 99, step_length: 0.05"),
+        "phases[0].walk",
+        ["steps"],
+    ),
+    (
+        "double support under two ticks",
+        ("double_support_time: 0.1", "double_support_time: 0.0001"),
+        "phases[0].walk.double_support_time",
+        ["two ticks"],
+    ),
+]
+
+
+@pytest.mark.parametrize("what, change, field, words", WALK_CASES, ids=[c[0] for c in WALK_CASES])
+def test_bad_walk_is_rejected_with_field_path(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    what: str,
+    change: tuple[str, str],
+    field: str,
+    words: list[str],
+) -> None:
+    assert change[0] in WALK
+    path = write_task(tmp_path, WALK.replace(change[0], change[1], 1))
+    code, message = run_cli(capsys, path)
+    assert code == 2 and "\n" not in message
+    assert f": {field}: found " in message, message
+    for word in words:
+        assert word in message, message
+
+
+def test_yaml_1_2_numbers_are_floats(tmp_path: Path) -> None:
+    task, _ = load_task(write_task(tmp_path, GOOD.replace("dt: 0.005", "dt: 5e-3")))
+    assert task.dt == 0.005
 
 
 @pytest.mark.parametrize("what, change, field, words", CASES, ids=[c[0] for c in CASES])
@@ -154,7 +261,7 @@ def test_nothing_is_written_on_bad_input(
 def test_console_script_prints_one_line_and_exits_2(tmp_path: Path) -> None:
     path = write_task(tmp_path, GOOD.replace("limb: left_hand", "limb: left_hnd"))
     proc = subprocess.run(
-        [sys.executable, "-m", "wbqp.cli", "run", str(path), "--solver", "fsem"],
+        [sys.executable, "-m", "wbqp", "run", str(path), "--solver", "fsem"],
         capture_output=True,
         text=True,
         check=False,

@@ -10,7 +10,6 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from types import FrameType
 from typing import Any, TypeVar
 
 import click
@@ -23,6 +22,7 @@ from wbqp.errors import InputError, WbqpError
 from wbqp.outputs import check_outputs, is_stdout, stdout_to_stderr, write_json
 from wbqp.record import Measures, footprint_corners, run_arrays, summary, write_npz
 from wbqp.run import SOLVERS, RunRecord, run
+from wbqp.signals import Interrupted, install, restore
 from wbqp.solvers.backends import available_backends
 from wbqp.taskfile import load_task
 
@@ -32,14 +32,6 @@ err = Console(stderr=True)
 
 class RunStoppedError(WbqpError):
     """A run that stopped before its end (exit code 1); its files hold the good ticks."""
-
-
-class Interrupted(BaseException):
-    """SIGINT or SIGTERM: the command stops, files being written are left as they were."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
 
 
 class FiniteFloat(click.ParamType):  # type: ignore[type-arg]
@@ -70,13 +62,13 @@ def console_off_stdout(json_path: Path | None) -> Iterator[None]:
     if not is_stdout(json_path):
         yield
         return
-    saved = out.file
+    saved = out._file  # None: whatever sys.stdout is at each print
     out.file = sys.stderr
     try:
         with stdout_to_stderr(True):
             yield
     finally:
-        out.file = saved
+        out._file = saved
 
 
 def check_view(view: dict[str, Any]) -> None:
@@ -442,14 +434,10 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
         out.print(f"[yellow]{escape(where)}[/]: {'; '.join(problems)}")
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise Interrupted(signum)
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code (docs/run-output.md): 0 done,
     1 a run that stopped early or an internal error, 2 bad input, 130/143 interrupted."""
-    handlers = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    handlers = install()
     try:
         code = app.main(args=argv, prog_name="wbqp", standalone_mode=False)
         return code if isinstance(code, int) else 0
@@ -458,11 +446,12 @@ def main(argv: list[str] | None = None) -> int:
     except click.ClickException as exc:
         print(f"wbqp: {exc.format_message()}", file=sys.stderr)
         return exc.exit_code
-    except (click.exceptions.Abort, Interrupted) as exc:
-        signum = getattr(exc, "signum", signal.SIGINT)
-        name = signal.Signals(signum).name
-        print(f"wbqp: interrupted ({name}); no partial file left", file=sys.stderr)
-        return 128 + signum
+    except click.exceptions.Abort:  # end of input at a prompt
+        print(Interrupted(signal.SIGINT).message, file=sys.stderr)
+        return Interrupted(signal.SIGINT).exit_code
+    except Interrupted as exc:
+        print(exc.message, file=sys.stderr)
+        return exc.exit_code
     except InputError as exc:
         print(f"wbqp: {exc}", file=sys.stderr)
         return 2
@@ -477,8 +466,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wbqp: internal error: {type(exc).__name__}: {first} ({hint})", file=sys.stderr)
         return 1
     finally:
-        for sig, handler in handlers.items():
-            signal.signal(sig, handler)
+        restore(handlers)
 
 
 if __name__ == "__main__":
