@@ -300,3 +300,37 @@ def test_a_run_of_a_robot_config_given_by_path_replays(
     os.chdir(tmp_path)  # the config's path is stored absolute
     code, _, err = cli(capsys, "replay", str(npz), "--html", str(html))
     assert code == 0 and html.stat().st_size > 1_000_000, err
+
+
+def test_a_path_with_markup_is_printed_as_it_is(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "d[").mkdir()
+    path = tmp_path / "d[" / "[bold]x.yaml"  # "[/[bold]" and "[bold]": markup to rich
+    path.write_text(SHORT)
+    code, stdout, err = cli(capsys, "run", str(path))
+    assert code == 0 and "[bold]x.yaml" in stdout.replace("\n", ""), err
+
+
+SPIN = SHORT.replace(
+    "    targets:\n      - {limb: left_hand, offset: [0.05, 0, 0]}\n",
+    "    body: {rotation: [0, 0, 6.0]}\n",
+).replace("duration: 0.3", "duration: 1.0")
+
+
+@pytest.mark.parametrize("name, text", [("spinning body", SPIN), ("legs stretched", STRETCH)])
+def test_reruns_are_identical_bit_for_bit(tmp_path: Path, name: str, text: str) -> None:
+    """Two processes (other memory addresses, other timings), one result: these two tasks
+    differed between reruns with proxsuite as the cascade's backend."""
+    task = write_task(tmp_path, text)
+    runs = []
+    for i in range(2):
+        npz = tmp_path / f"{i}.npz"
+        subprocess.run(
+            [sys.executable, "-m", "wbqp", "run", str(task), "--out", str(npz), "--quiet"],
+            capture_output=True,
+            check=False,
+        )
+        with np.load(npz, allow_pickle=False) as d:
+            runs.append((d["q"].copy(), d["zmp"].copy()))
+    assert all(np.array_equal(a, b) for a, b in zip(runs[0], runs[1], strict=True))

@@ -76,6 +76,7 @@ BAD_CONFIGS = [
     ("body_frame: base_link", "body_frame: base_lnk", "body_frame"),
     ("srdf_state: half_sitting", "srdf_state: sitting", "nominal.srdf_state"),
     ("urdf: talos_data/robots/talos_reduced.urdf", "urdf: talos_data/robots/none.urdf", "urdf"),
+    ("urdf: talos_data/robots/talos_reduced.urdf", "urdf: talos_data/srdf/talos.srdf", "urdf"),
     ("  left_foot: {x: [-0.105, 0.105]", "  left_foot: {x: [0.105, -0.105]", "soles.left_foot"),
     ("name: talos", "name: talos\ncolour: red", ""),
 ]
