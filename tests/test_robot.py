@@ -39,12 +39,12 @@ def test_limbs_and_locked_joints(talos: Robot) -> None:
 def test_full_configuration_holds_locked_joints(talos: Robot) -> None:
     q = talos.q_nominal.copy()
     q[7:] += 0.01
-    full = talos.full_configuration(q)
+    full = talos.to_full(q)
     names = talos.full_joint_names
     for name in talos.locked_joints:
         j = talos.full_model.getJointId(name)
         assert full[talos.full_model.idx_qs[j]] == pytest.approx(
-            talos.full_configuration(talos.q_nominal)[talos.full_model.idx_qs[j]]
+            talos.to_full(talos.q_nominal)[talos.full_model.idx_qs[j]]
         )
     j_red, j_full = (
         talos.model.getJointId("arm_left_3_joint"),

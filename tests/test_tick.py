@@ -8,8 +8,8 @@ import pytest
 from wbqp.contacts import ContactKeeper
 from wbqp.control.disturbance import Disturbance
 from wbqp.control.posture import PostureController
+from wbqp.controller import make_solver
 from wbqp.kinematics import Kinematics
-from wbqp.run import make_solver
 from wbqp.scenario import Scenario
 from wbqp.taskfile import load_task
 from wbqp.tick import CompiledTick, Tick

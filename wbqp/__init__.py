@@ -6,8 +6,10 @@ limits to it.
 """
 
 import hashlib
+import importlib
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numba
 
@@ -27,3 +29,47 @@ def _numba_cache_dir() -> str:
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = _numba_cache_dir()  # type: ignore[attr-defined]
+
+# The public API (docs/api.md), loaded on first use: `import wbqp` stays light (the
+# command installs its signal handlers before pinocchio and the kernels load).
+_PUBLIC = {
+    "ArgumentError": "wbqp.controller",
+    "Controller": "wbqp.controller",
+    "ScenarioEndedError": "wbqp.controller",
+    "Step": "wbqp.controller",
+    "InputError": "wbqp.errors",
+    "RobotConfigError": "wbqp.errors",
+    "TaskFileError": "wbqp.errors",
+    "WbqpError": "wbqp.errors",
+    "Robot": "wbqp.robot",
+    "load_robot": "wbqp.robot",
+    "TaskFile": "wbqp.taskfile",
+    "load_task": "wbqp.taskfile",
+}
+__all__ = [  # noqa: RUF022 (the order of _PUBLIC)
+    "__version__",
+    "ArgumentError",
+    "Controller",
+    "ScenarioEndedError",
+    "Step",
+    "InputError",
+    "RobotConfigError",
+    "TaskFileError",
+    "WbqpError",
+    "Robot",
+    "load_robot",
+    "TaskFile",
+    "load_task",
+]
+
+if TYPE_CHECKING:
+    from wbqp.controller import ArgumentError, Controller, ScenarioEndedError, Step
+    from wbqp.errors import InputError, RobotConfigError, TaskFileError, WbqpError
+    from wbqp.robot import Robot, load_robot
+    from wbqp.taskfile import TaskFile, load_task
+
+
+def __getattr__(name: str) -> Any:
+    if name in _PUBLIC:
+        return getattr(importlib.import_module(_PUBLIC[name]), name)
+    raise AttributeError(f"module 'wbqp' has no attribute {name!r}")

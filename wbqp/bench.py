@@ -126,7 +126,7 @@ def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, fl
         solver.dt = task.dt
         for joint in robot.locked_joints:
             solver.mask_dof(joint)
-        wrapper.state.q = robot.full_configuration(robot.q_nominal)
+        wrapper.state.q = robot.to_full(robot.q_nominal)
         wrapper.update_kinematics()
         frames = {
             limb: solver.add_frame_task(robot.limbs[limb].end_frame, np.eye(4)) for limb in LIMBS

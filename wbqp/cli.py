@@ -18,10 +18,11 @@ from rich.markup import escape
 from rich.table import Table
 
 from wbqp.control.stability import GainReport
+from wbqp.controller import SOLVERS
 from wbqp.errors import InputError, WbqpError
 from wbqp.outputs import check_outputs, is_stdout, stdout_to_stderr, write_json
 from wbqp.record import Measures, footprint_corners, run_arrays, summary, write_npz
-from wbqp.run import SOLVERS, RunRecord, run
+from wbqp.run import RunRecord, run
 from wbqp.signals import Interrupted, install, restore
 from wbqp.solvers.backends import available_backends
 from wbqp.taskfile import load_task

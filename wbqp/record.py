@@ -48,7 +48,7 @@ class Measures:
                 if rec.support[k, i]
             ]
             self.margin[k] = signed_margin(self.zmp[k], support_polygon(np.vstack(corners)))
-        self.q_full = robot.full_configuration(rec.q)
+        self.q_full = robot.to_full(rec.q)
         # ISS (Theorem 1): errors (28)-(29) per horizontal axis and the Lyapunov function (37)
         gains = rec.scenario.task.controller
         self.omega_n = omega_n(float(rec.com_ref[0, 2]))

@@ -222,7 +222,7 @@ class Robot:
         self._red_q_idx = np.concatenate(red_idx)
         self._full_q_idx = np.concatenate(full_idx)
         self.full_joint_names = tuple(full.names[j] for j in range(2, full.njoints))
-        self.q_nominal = self._place_on_ground(file, self.reduce_configuration(q_full))
+        self.q_nominal = self._place_on_ground(file, self.from_full(q_full))
         self.nominal_com = pin.centerOfMass(model, model.createData(), self.q_nominal).copy()
 
     # ---------------------------------------------------------------- construction
@@ -398,14 +398,14 @@ class Robot:
         return q
 
     # ---------------------------------------------------------------- maps
-    def reduce_configuration(self, q_full: FloatArray) -> FloatArray:
+    def from_full(self, q_full: FloatArray) -> FloatArray:
         """URDF configuration(s) (..., nq_full) -> the reduced model's (..., nq)."""
         q_full = np.asarray(q_full)
         out = np.zeros((*q_full.shape[:-1], self.model.nq))
         out[..., self._red_q_idx] = q_full[..., self._full_q_idx]
         return out
 
-    def full_configuration(self, q: FloatArray) -> FloatArray:
+    def to_full(self, q: FloatArray) -> FloatArray:
         """Reduced configuration(s) (..., nq) -> the URDF model's, locked joints held."""
         q = np.asarray(q)
         out = np.broadcast_to(self._q_full_template, (*q.shape[:-1], self.full_model.nq)).copy()

@@ -64,7 +64,7 @@ class PlacoSolver:
 
     def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
         robot = self.robot
-        self.wrapper.state.q = robot.full_configuration(kin.q)
+        self.wrapper.state.q = robot.to_full(kin.q)
         self.wrapper.update_kinematics()
         for limb, task in self.frames.items():
             placement = kin.placement(limb)

@@ -56,7 +56,7 @@ class Track:
         cls, robot: Robot, arrays: dict[str, np.ndarray], footprints: FloatArray | None = None
     ) -> Track:
         q_full = arrays["q"]
-        q = robot.reduce_configuration(q_full)
+        q = robot.from_full(q_full)
         model, data = robot.model, robot.model.createData()
         support = arrays["support"]
         keys: dict[tuple[float, ...], int] = {}

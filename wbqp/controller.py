@@ -1,0 +1,242 @@
+"""The Controller: one tick of the balance controller, called in the user's loop.
+
+    ctl = wbqp.Controller.from_task("tasks/stretch_arms.yaml", solver="qp")
+    q = ctl.q0.copy()
+    for k in range(ctl.n_ticks):
+        step = ctl.step(q)            # or ctl.step(q, zmp=measured_zmp)
+        q = step.q_next
+
+Each `step(q, zmp)` at tick k (period dt):
+  1. the kinematics at the measured q (skipped when q is the previous step's q_next, whose
+     kinematics the compiled tick already computed);
+  2. the task file's references at tick k (wbqp.scenario);
+  3. the ZMP p and CoM acceleration c'' of Eq. (30): `zmp` as measured (a force plate, the
+     feet's sensors, a simulator's contacts), with c'' by central differences of the CoM of
+     the last three measured q; without `zmp`, the multibody ZMP of those three q
+     (wbqp.zmp.ZmpMeter), as `wbqp run` does: the ZMP of tick k-1, at rest before tick 0;
+  4. the posture law u (Eq. 30) with the disturbance eps of Eq. (27), the solver, and
+     q_next = q (+) v dt with the contacts held (wbqp.tick).
+`Step.tick_s` is the wall time of 1 and 4, the figure `wbqp run` records as `tick_time`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from wbqp.contacts import ContactKeeper
+from wbqp.control.disturbance import Disturbance
+from wbqp.control.posture import PostureController
+from wbqp.errors import InputError, WbqpError
+from wbqp.fast import damped_hierarchy
+from wbqp.kinematics import Kinematics
+from wbqp.robot import FloatArray, Robot
+from wbqp.scenario import References, Scenario
+from wbqp.solvers import Solution, Solver
+from wbqp.solvers.fsem import FsemSolver
+from wbqp.solvers.qp import QpSolver
+from wbqp.taskfile import TaskFile, load_task
+from wbqp.tasks import build_command
+from wbqp.tick import Tick, make_tick
+from wbqp.zmp import ZmpMeter
+
+SOLVERS = ("qp", "fsem", "placo")
+
+
+class ArgumentError(InputError):
+    """A bad argument to the Python API (a configuration, a ZMP, a solver name)."""
+
+    def __init__(self, name: str, found: str, expected: str) -> None:
+        super().__init__(None, name, found, expected)
+
+
+class ScenarioEndedError(WbqpError):
+    """`step` after the task's last tick: `reset()` starts again."""
+
+
+@dataclass
+class Step:
+    """What one tick gives (reduced model, pinocchio's conventions)."""
+
+    v: FloatArray  # (nv,) joint rates [m/s, rad/s]
+    q_next: FloatArray  # (nq,) q integrated over dt, contacts held
+    ok: bool  # False where the solver failed and held the robot still
+    unmet: dict[str, float]  # task name -> residual, for the tasks not met this tick
+    t: float  # the tick's time [s]
+    com_ref: FloatArray  # (3,) c_d [m]
+    zmp_ref: FloatArray  # (2,) p_d [m]
+    # additions
+    zmp: FloatArray  # (2,) the ZMP fed to Eq. (30): measured, or estimated [m]
+    eps: FloatArray  # (2,) the disturbance of Eq. (27) added to u [m/s]
+    tick_s: float  # wall time of the kinematics and the tick [s]
+    references: References = field(repr=False)
+    solution: Solution = field(repr=False)
+
+
+def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
+    """The solver `name` (qp, fsem, placo) configured by the task file."""
+    if name == "fsem":
+        return FsemSolver(robot)
+    if name == "qp":
+        return QpSolver(
+            robot,
+            backend=task.qp.backend,
+            position_limits=task.limits.position,
+            velocity_limits=task.limits.velocity,
+            posture_gain=task.qp.posture_gain,
+            unconstrained_first=task.qp.unconstrained_first,
+            warm_start=task.qp.warm_start,
+        )
+    if name == "placo":
+        from wbqp.solvers.placo_peer import PlacoSolver
+
+        return PlacoSolver(robot, task)
+    raise ArgumentError("solver", repr(name), " | ".join(SOLVERS))
+
+
+class Controller:
+    """The balance controller of a task file, one `step` per tick (module docstring)."""
+
+    def __init__(
+        self, task: TaskFile, robot: Robot, solver: str = "qp", backend: Solver | None = None
+    ) -> None:
+        """`solver` names the resolution; `backend`, if given, is that solver's object."""
+        self.task, self.robot, self.solver_name = task, robot, solver
+        self.dt = task.dt
+        self.solver = backend or make_solver(solver, robot, task)
+        self.kin = Kinematics(robot)
+        self.meter = ZmpMeter(robot, task.dt)
+        self.contacts = ContactKeeper(robot)
+        d = task.disturbance
+        self.disturbance = Disturbance(d.amplitude, d.rate, d.seed, d.stop_at)
+        self.q0 = robot.q_nominal.copy()
+        self._warm_up()
+        self.reset()
+
+    @classmethod
+    def from_task(cls, task: str | Path | TaskFile, solver: str = "qp") -> Controller:
+        """The controller of a task file (a path, or a TaskFile with its robot loaded)."""
+        if solver not in SOLVERS:
+            raise ArgumentError("solver", repr(solver), " | ".join(SOLVERS))
+        if isinstance(task, TaskFile):
+            from wbqp.robot import load_robot
+
+            return cls(task, load_robot(task.robot, tuple(task.lock_joints)), solver)
+        loaded, robot = load_task(task)
+        return cls(loaded, robot, solver)
+
+    @property
+    def n_ticks(self) -> int:
+        return self.scenario.n_ticks
+
+    @property
+    def tick(self) -> int:
+        """The index of the next step's tick."""
+        return self._k
+
+    def reset(self) -> None:
+        """Back to tick 0: new references, controller state and ZMP history."""
+        self.scenario = Scenario(self.task, self.robot)
+        self.posture = PostureController(self.task.controller.kp, self.task.controller.kc, self.dt)
+        self._tick: Tick = make_tick(self.robot, self.solver, self.posture, self.contacts, self.dt)
+        self._k = 0
+        self._history: list[FloatArray] = []  # the last three measured q
+        self._history_tick = -1  # the tick of the last of them
+        self._fresh = False  # the kinematics hold the last q_next
+        self._q_next = self.q0
+
+    def references(self, q: FloatArray) -> References:
+        """The references of the next tick at configuration q, without stepping."""
+        self._measure(q)
+        return self.scenario.at(self._k, self.kin)
+
+    def step(self, q: FloatArray, zmp: FloatArray | None = None) -> Step:
+        """One tick from the measured configuration q (robot.model) and, optionally, the
+        measured ZMP [x, y] in the world frame [m]; see the module docstring."""
+        if self._k >= self.n_ticks:
+            raise ScenarioEndedError(
+                f"the task has {self.n_ticks} ticks and all were stepped; reset() starts again"
+            )
+        start = time.perf_counter()
+        q = self._measure(q)
+        kinematics_s = time.perf_counter() - start
+        measured = None if zmp is None else self._check(zmp, "zmp", 2)
+        k = self._k
+        refs = self.scenario.at(k, self.kin)
+        history = self._history
+        if k == 0 and measured is None:
+            p, c_ddot = self.kin.c[:2].copy(), np.zeros(3)
+        else:
+            a, b = history[max(len(history) - 3, 0)], history[max(len(history) - 2, 0)]
+            p, c_ddot = self.meter.at(a, b, q)
+            if measured is not None:
+                p = measured
+        eps = self.disturbance.at(k * self.dt)
+        start = time.perf_counter()
+        q_next, sol = self._tick(self.kin, refs, p, c_ddot, eps)
+        tick_s = kinematics_s + time.perf_counter() - start
+        self._k += 1
+        self._fresh, self._q_next = True, q_next
+        return Step(
+            v=sol.v,
+            q_next=q_next,
+            ok=sol.ok,
+            unmet=sol.unmet,
+            t=k * self.dt,
+            com_ref=refs.com,
+            zmp_ref=refs.zmp,
+            zmp=p,
+            eps=eps,
+            tick_s=tick_s,
+            references=refs,
+            solution=sol,
+        )
+
+    def _measure(self, q: FloatArray) -> FloatArray:
+        """Check q, keep it in the history, and bring the kinematics to it."""
+        q = self._check(q, "q", self.robot.model.nq)
+        norm = float(np.linalg.norm(q[3:7]))
+        if abs(norm - 1.0) > 1e-6:
+            raise ArgumentError("q", f"a base quaternion of norm {norm:.6g}", "a unit quaternion")
+        if self._history_tick == self._k:  # measured again at the same tick
+            self._history[-1] = q
+        else:
+            self._history = [*self._history[-2:], q]
+            self._history_tick = self._k
+        if not (self._fresh and np.array_equal(q, self._q_next)):
+            self.kin.update(q)
+        self._fresh = False
+        return q
+
+    @staticmethod
+    def _check(x: FloatArray, name: str, n: int) -> FloatArray:
+        a = np.asarray(x, dtype=float)
+        if a.shape != (n,):
+            raise ArgumentError(name, f"an array of shape {a.shape}", f"shape ({n},)")
+        if not np.all(np.isfinite(a)):
+            bad = int(np.flatnonzero(~np.isfinite(a))[0])
+            raise ArgumentError(name, f"{a[bad]} at index {bad}", "finite values")
+        return a
+
+    def _warm_up(self) -> None:
+        """One untimed tick at q0 with state of its own, so compiling (or loading) the numba
+        kernels does not land in the first timed tick (0.2 s from the cache); for the QP
+        also what finishes a tick near a singularity or on its bounds (the first such tick
+        would otherwise pay 10-20 ms)."""
+        kin, scenario = self.kin, Scenario(self.task, self.robot)
+        kin.update(self.q0)
+        refs = scenario.at(0, kin)
+        solver = self.solver
+        if isinstance(solver, QpSolver):  # both parts of QpSolver.finish
+            lb, ub = solver.limits.bounds(kin.q, self.dt)
+            cmd = build_command(refs, kin, np.zeros(3))
+            solver.finish(kin, cmd, lb, ub)
+            solver.resolve(kin, cmd, lb, ub)
+            n = len(lb)  # and the damped hierarchy's SVD, which loads LAPACK on its first call
+            damped_hierarchy(np.eye(1, n), np.zeros(1), np.ones(4, dtype=np.int64), np.zeros(n))
+        posture = PostureController(self.task.controller.kp, self.task.controller.kc, self.dt)
+        tick = make_tick(self.robot, solver, posture, self.contacts, self.dt)
+        tick(kin, refs, kin.c[:2].copy(), np.zeros(3), np.zeros(2))
