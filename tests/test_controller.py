@@ -132,3 +132,14 @@ def test_unknown_solver_and_the_end_of_the_task() -> None:
         q = ctl.step(q).q_next
     with pytest.raises(wbqp.ScenarioEndedError, match="reset"):
         ctl.step(q)
+
+
+def test_the_readmes_python_block_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    import re
+
+    readme = (TASKS.parent / "README.md").read_text()
+    section = readme[readme.index("## Python API") :]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    assert code is not None
+    monkeypatch.chdir(TASKS.parent)
+    exec(compile(code.group(1), "README.md", "exec"), {})
