@@ -273,3 +273,31 @@ def test_console_script_prints_one_line_and_exits_2(tmp_path: Path) -> None:
         and "phases[0].targets[0].limb" in lines[0]
         and "Traceback" not in proc.stderr
     )
+
+
+def _bomb() -> str:
+    """`name: [&a ["lol" x9], &b [*a x9], ..., &i [*h x9]]`: 9^9 strings once expanded."""
+    items = ["&a [" + ", ".join(['"lol"'] * 9) + "]"]
+    for prev, name in zip("abcdefgh", "bcdefghi", strict=True):
+        items.append(f"&{name} [" + ", ".join([f"*{prev}"] * 9) + "]")
+    return GOOD.replace("name: good", "name: [" + ", ".join(items) + "]")
+
+
+RAW = [
+    ("alias bomb", _bomb().encode(), "once its aliases are expanded"),
+    ("deep lists", ("name: " + "[" * 20000 + "]" * 20000 + "\n").encode(), "nesting deeper"),
+    ("random bytes", bytes(range(256)) * 3, "not UTF-8 (at byte 128)"),
+    ("utf-16", GOOD.encode("utf-16"), "not UTF-8 (at byte 0)"),
+    ("latin-1", GOOD.replace("good", "caf\xe9").encode("latin-1"), "not UTF-8"),
+    ("too large", b"name: x\n" + b"# padding\n" * 200_000, "bytes; expected at most 1048576"),
+]
+
+
+@pytest.mark.parametrize("what, data, words", RAW, ids=[r[0] for r in RAW])
+def test_hostile_file_contents_are_refused_quickly(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], what: str, data: bytes, words: str
+) -> None:
+    path = tmp_path / "task.yaml"
+    path.write_bytes(data)
+    code, message = run_cli(capsys, path)
+    assert code == 2 and words in message and "\n" not in message and len(message) < 400
