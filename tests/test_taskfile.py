@@ -161,6 +161,12 @@ CASES = [
     ),
 ]
 
+
+def test_yaml_1_2_numbers_are_floats(tmp_path: Path) -> None:
+    task, _ = load_task(write_task(tmp_path, GOOD.replace("dt: 0.005", "dt: 5e-3")))
+    assert task.dt == 0.005
+
+
 WALK = """\
 robot: talos
 dt: 0.005
@@ -187,41 +193,23 @@ WALK_CASES = [
     ),
 ]
 
-
-@pytest.mark.parametrize("what, change, field, words", WALK_CASES, ids=[c[0] for c in WALK_CASES])
-def test_bad_walk_is_rejected_with_field_path(
-    tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
-    what: str,
-    change: tuple[str, str],
-    field: str,
-    words: list[str],
-) -> None:
-    assert change[0] in WALK
-    path = write_task(tmp_path, WALK.replace(change[0], change[1], 1))
-    code, message = run_cli(capsys, path)
-    assert code == 2 and "\n" not in message
-    assert f": {field}: found " in message, message
-    for word in words:
-        assert word in message, message
+ALL_CASES = [(GOOD, *c) for c in CASES] + [(WALK, *c) for c in WALK_CASES]
 
 
-def test_yaml_1_2_numbers_are_floats(tmp_path: Path) -> None:
-    task, _ = load_task(write_task(tmp_path, GOOD.replace("dt: 0.005", "dt: 5e-3")))
-    assert task.dt == 0.005
-
-
-@pytest.mark.parametrize("what, change, field, words", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize(
+    "base, what, change, field, words", ALL_CASES, ids=[c[1] for c in ALL_CASES]
+)
 def test_bad_task_file_is_rejected_with_field_path(
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
+    base: str,
     what: str,
     change: tuple[str, str],
     field: str,
     words: list[str],
 ) -> None:
-    assert change[0] in GOOD
-    path = write_task(tmp_path, GOOD.replace(change[0], change[1], 1))
+    assert change[0] in base
+    path = write_task(tmp_path, base.replace(change[0], change[1], 1))
     code, message = run_cli(capsys, path)
     assert code == 2
     assert "\n" not in message and "Traceback" not in message
