@@ -37,7 +37,7 @@ phases:
   - duration: 1.0
     com: {offset: [0, 0, 0.3]}
 """
-LONG = SHORT.replace("duration: 0.3", "duration: 60.0")
+LONG = SHORT.replace("duration: 0.3", "duration: 600.0")  # 120 000 ticks: still running at 4 s
 
 
 def cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:

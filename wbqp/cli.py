@@ -23,7 +23,7 @@ from wbqp.errors import InputError, WbqpError
 from wbqp.outputs import check_outputs, is_stdout, stdout_to_stderr, write_json
 from wbqp.record import Measures, footprint_corners, run_arrays, summary, write_npz
 from wbqp.run import RunRecord, run
-from wbqp.signals import Interrupted, install, restore
+from wbqp.signals import Interrupted, install, interrupted_in, restore
 from wbqp.solvers.backends import available_backends
 from wbqp.taskfile import load_task
 
@@ -460,6 +460,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wbqp: {exc}", file=sys.stderr)
         return 1
     except Exception as exc:  # a bug: say so in one line unless asked for the traceback
+        signalled = interrupted_in(exc)
+        if signalled is not None:
+            print(signalled.message, file=sys.stderr)
+            return signalled.exit_code
         if os.environ.get("WBQP_DEBUG"):
             raise
         first = str(exc).splitlines()[0][:200] if str(exc) else ""

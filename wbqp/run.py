@@ -17,6 +17,7 @@ import numpy as np
 from wbqp.controller import Controller
 from wbqp.robot import FEET, LIMBS, FloatArray, Robot
 from wbqp.scenario import References, Scenario
+from wbqp.signals import raise_if_interrupted
 from wbqp.solvers import Solution, Solver
 from wbqp.taskfile import TaskFile
 
@@ -117,6 +118,7 @@ def run(
     q = ctl.q0
     rec.q[0] = q
     for k in range(T):
+        raise_if_interrupted()
         if k == T - 1:  # the final state's references, for the record
             rec.record_references(k, ctl.references(q))
             break

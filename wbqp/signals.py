@@ -27,12 +27,35 @@ class Interrupted(BaseException):
         return f"wbqp: interrupted ({signal.Signals(self.signum).name}); no partial file left"
 
 
+def interrupted_in(exc: BaseException) -> Interrupted | None:
+    """The Interrupted behind `exc`, if any: raised while a compiled kernel ran, it comes
+    out wrapped ("SystemError: ... returned a result with an exception set")."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        if isinstance(seen, Interrupted):
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
+_pending: list[int] = []  # signals received, for code that a raise did not reach
+
+
 def _raise(signum: int, frame: FrameType | None) -> None:
+    _pending.append(signum)
     raise Interrupted(signum)
+
+
+def raise_if_interrupted() -> None:
+    """Raise Interrupted for a signal whose raise was swallowed (a library's callback, such
+    as numba's compiler's, ignores exceptions): long loops call this once per step."""
+    if _pending:
+        raise Interrupted(_pending[0])
 
 
 def install() -> dict[int, Callable[[int, FrameType | None], Any] | int | None]:
     """Raise Interrupted on SIGINT and SIGTERM; returns the handlers to `restore`."""
+    _pending.clear()
     return {sig: signal.signal(sig, _raise) for sig in SIGNALS}
 
 
