@@ -7,6 +7,7 @@ import pinocchio as pin
 
 from wbqp.fast import (
     INSIDE,
+    N_SLOTS,
     cholesky_into,
     cholesky_solve,
     damped_hierarchy,
@@ -23,11 +24,11 @@ from wbqp.robot import Robot
 from wbqp.run import run
 from wbqp.scenario import Scenario
 from wbqp.solvers.qp import QpSolver, lexicographic_lstsq, unmet_tasks
-from wbqp.stack import Level, StackBuilder
 from wbqp.taskfile import load_task
 from wbqp.tasks import build_command
 
 from .conftest import TASKS, random_configuration
+from .oracles import Level, StackBuilder
 
 
 def test_cholesky_solve_and_the_conditioning_test() -> None:
@@ -103,14 +104,14 @@ def test_damped_hierarchy_is_the_lexicographic_one_near_singularities() -> None:
         x_post = solver.q_nominal - kin.q[7:]
         A, b, _, _, index = qp_stack(
             kin.Jf, kin.Jcom, kin.positions, kin.r_o, kin.R_o, robot.limb_cols, robot.limb_ncols,
-            cmd.base_index, cmd.role_codes, cmd.twists, cmd.com_velocity, cmd.body_angular_velocity,
+            cmd.base_index, cmd.priorities, cmd.twists, cmd.com_velocity, cmd.body_angular_velocity,
         )  # fmt: skip
         stack = StackBuilder(kin, 1.0)
         levels = stack.build(cmd)
         levels[-1].b[:] = x_post
         x_ref, _ = lexicographic_lstsq(levels, stack.n)
         declined += not qp_equality_solution(A, b, x_post)[1]
-        assert np.allclose(damped_hierarchy(A, b, index[:4], x_post), x_ref, atol=1e-9)
+        assert np.allclose(damped_hierarchy(A, b, index[:N_SLOTS], x_post), x_ref, atol=1e-9)
         inf = np.full(len(x_post), np.inf)
         v, _, residuals = solver.resolution(kin, cmd, x_post, -inf, inf)
         assert np.allclose(v, stack.velocity(x_ref), atol=1e-9)

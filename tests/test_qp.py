@@ -192,7 +192,7 @@ def test_every_backend_gives_the_same_rates(talos: Robot, backend: str) -> None:
 
 def test_lexicographic_lstsq_is_strict(talos: Robot) -> None:
     """Conflicting levels: the first is met exactly, the second in least squares in what is left."""
-    from wbqp.stack import Level
+    from wbqp.solvers.qp import Level
 
     rng = np.random.default_rng(3)
     n = 10

@@ -429,9 +429,29 @@ def _reduce_into(A: np.ndarray, row: int, J: np.ndarray, B: np.ndarray, c1: np.n
 
 
 N_SLOTS = 10  # tasks of a stack: a twist per limb (4), CoM, body orientation, still per limb (4)
-SLOT_COM, SLOT_BODY = 4, 5
+SLOT_COM, SLOT_BODY, SLOT_STILL = 4, 5, 6
+ABSENT = -1  # the priority of a slot with no task
 OUTSIDE, INSIDE = 1, 2  # qp_resolution's status
 RANK_TOL = 1e-9  # relative singular-value cut of the nullspace projections
+
+
+@njit(cache=True)
+def default_priorities(roles: np.ndarray) -> np.ndarray:
+    """The paper's stack as priorities per slot (wbqp.stack): contacts 0, CoM and body
+    orientation 1, held limbs and still joints 2, targets 3."""
+    p = np.full(N_SLOTS, ABSENT, dtype=np.int64)
+    for i in range(len(roles)):
+        if roles[i] == CONTACT:
+            p[i] = 0
+        elif roles[i] == HOLD:
+            p[i] = 2
+        elif roles[i] == TARGET:
+            p[i] = 3
+        elif roles[i] == STILL:
+            p[SLOT_STILL + i] = 2
+    p[SLOT_COM] = 1
+    p[SLOT_BODY] = 1
+    return p
 
 
 @njit(cache=True)
@@ -444,59 +464,59 @@ def qp_stack(
     cols: np.ndarray,
     ncols: np.ndarray,
     base: int,
-    roles: np.ndarray,
+    priorities: np.ndarray,
     twists: np.ndarray,
     u: np.ndarray,
     w_d: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The levels of wbqp.stack above the posture, stacked: (A, b) on the joint rates x, the
-    base map B (v[:6] = B x[c1 - 6]), the base limb's columns c1, and an index array:
-    each level's end row (contacts, balance, held, targets; an empty level ends where the
-    one before does), then each task slot's start and end rows (N_SLOTS pairs; an empty slot
-    has start = end)."""
-    nv, n_limbs = Jcom.shape[1], Jf.shape[0]
+    """The task slots with a priority (ABSENT: none), stacked by increasing priority and in
+    slot order within one: (A, b) on the joint rates x, the base map B (v[:6] = B x[c1 - 6]),
+    the base limb's columns c1, and an index array: each level's end row (N_SLOTS entries;
+    past the last level they repeat its end), then each slot's start and end rows (N_SLOTS
+    pairs; an absent slot has start = end). Slots: a limb's twist (J_i v = x_i,d', Eq. 23),
+    the CoM (Eq. 39), the body's angular velocity (Eq. 22), a limb's joints held still."""
+    nv = Jcom.shape[1]
     n = nv - 6
     c1 = cols[base, : ncols[base]]
     J1 = columns(Jf[base], c1, len(c1))
     B = base_map(J1, r[base], r_o, R_o)
-    rows = 6
-    for i in range(n_limbs):
-        if roles[i] == CONTACT or roles[i] == HOLD or roles[i] == TARGET:
-            rows += 6
-        elif roles[i] == STILL:
-            rows += ncols[i]
+    sizes = np.zeros(N_SLOTS, dtype=np.int64)
+    for i in range(N_SLOTS):
+        if priorities[i] != ABSENT:
+            sizes[i] = 6 if i < SLOT_COM else 3 if i < SLOT_STILL else ncols[i - SLOT_STILL]
+    rows = int(np.sum(sizes))
     A = np.zeros((rows, n))
     b = np.zeros(rows)
-    ends = np.zeros(4, dtype=np.int64)
+    ends = np.zeros(N_SLOTS, dtype=np.int64)
     slots = np.zeros((N_SLOTS, 2), dtype=np.int64)
-    row = 0
-    for level in range(4):
-        if level == 1:  # balance: the CoM (Eq. 39) and the body's angular velocity (Eq. 22)
+    row, level, last = 0, 0, ABSENT
+    order = np.argsort(priorities, kind="mergesort")  # stable: slot order within a level
+    for slot in order:
+        p = priorities[slot]
+        if p == ABSENT:
+            continue
+        if last != ABSENT and p != last:
+            ends[level] = row
+            level += 1
+        last = p
+        slots[slot, 0] = row
+        if slot < SLOT_COM:
+            _reduce_into(A, row, Jf[slot], B, c1)
+            b[row : row + 6] = twists[slot]
+        elif slot == SLOT_COM:
             _reduce_into(A, row, Jcom, B, c1)
             b[row : row + 3] = u
-            slots[SLOT_COM] = row, row + 3
-            row += 3
+        elif slot == SLOT_BODY:  # w_o = -J_w1 q_1' (Eq. 22)
             for k in range(len(c1)):
                 A[row : row + 3, c1[k] - 6] = -J1[3:, k]
             b[row : row + 3] = w_d
-            slots[SLOT_BODY] = row, row + 3
-            row += 3
-        for i in range(n_limbs):
-            twist_level = 0 if roles[i] == CONTACT else 2 if roles[i] == HOLD else 3
-            if roles[i] in (CONTACT, HOLD, TARGET) and twist_level == level:
-                _reduce_into(A, row, Jf[i], B, c1)
-                b[row : row + 6] = twists[i]
-                slots[i] = row, row + 6
-                row += 6
-        if level == 2:  # held: the still limbs' joints after the held twists
-            for i in range(n_limbs):
-                if roles[i] == STILL:
-                    slots[6 + i, 0] = row
-                    for k in range(ncols[i]):
-                        A[row, cols[i, k] - 6] = 1.0
-                        row += 1
-                    slots[6 + i, 1] = row
-        ends[level] = row
+        else:
+            limb = slot - SLOT_STILL
+            for k in range(ncols[limb]):
+                A[row + k, cols[limb, k] - 6] = 1.0
+        row += sizes[slot]
+        slots[slot, 1] = row
+    ends[level:] = row
     return A, b, B, c1, np.concatenate((ends, slots.ravel()))
 
 
@@ -571,7 +591,7 @@ def qp_resolution(
     residual norm (zero when the one projection applied: it meets every task)."""
     x, exact = qp_equality_solution(A, b, x_posture)
     if not exact:
-        x = damped_hierarchy(A, b, index[:4], x_posture)
+        x = damped_hierarchy(A, b, index[:N_SLOTS], x_posture)
     residuals = np.zeros(N_SLOTS)
     v = np.zeros(A.shape[1] + 6)
     if not bounded_velocity(x, lb, ub, B, c1, v):
@@ -579,7 +599,7 @@ def qp_resolution(
     if not exact:  # the one projection meets every task by construction
         error = mv(A, x) - b
         for slot in range(N_SLOTS):
-            for row in range(index[4 + 2 * slot], index[5 + 2 * slot]):
+            for row in range(index[N_SLOTS + 2 * slot], index[N_SLOTS + 1 + 2 * slot]):
                 residuals[slot] += error[row] * error[row]
             residuals[slot] = np.sqrt(residuals[slot])
     return v, INSIDE, residuals

@@ -23,11 +23,11 @@ import numpy as np
 import pinocchio as pin
 from numba.experimental import structref
 
-from wbqp.fast import Record
+from wbqp.fast import N_SLOTS, Record, default_priorities
 from wbqp.kinematics import Kinematics
 from wbqp.planning.footsteps import walk_duration
 from wbqp.planning.walk import WalkPlan
-from wbqp.robot import FEET, HANDS, LIMBS, FloatArray, LimbName, Robot
+from wbqp.robot import FEET, HANDS, LIMBS, FloatArray, IntArray, LimbName, Robot
 from wbqp.taskfile import MotionPhase, TaskFile, WalkPhase
 
 GRAVITY = 9.81  # [m/s^2]
@@ -61,6 +61,7 @@ def role_codes(roles: tuple[str, ...]) -> np.ndarray:
 PACKED = {  # References' per-tick arrays as wbqp.tick.compiled_tick reads them
     "indices": ((2,), np.int64),  # base_index, foot_index
     "roles": ((4,), np.int64),  # role_codes
+    "priorities": ((N_SLOTS,), np.int64),  # each task slot's priority (wbqp.fast.qp_stack)
     "ref_pos": ((4, 3), np.float64),
     "ref_rot": ((4, 3, 3), np.float64),
     "ref_twist": ((4, 6), np.float64),
@@ -114,6 +115,7 @@ class References:
     ref_pos: FloatArray = field(default_factory=lambda: np.zeros((4, 3)))
     ref_rot: FloatArray = field(default_factory=lambda: np.tile(np.eye(3), (4, 1, 1)))
     ref_twist: FloatArray = field(default_factory=lambda: np.zeros((4, 6)))
+    priorities: IntArray = field(default_factory=lambda: np.zeros(N_SLOTS, dtype=np.int64))
     packed: PackedReferences | None = None  # the same, as the compiled tick reads them
 
     def fill_arrays(self, task_gain: float, dt: float) -> None:
@@ -133,6 +135,7 @@ class References:
             roles.append("contact" if contact else "target" if limb in self.targeted else "hold")
             self.gains[i] = 1.0 / dt if contact else task_gain
         self.roles = tuple(roles)
+        self.priorities = default_priorities(role_codes(self.roles))
         self.body_gain = task_gain
         self.base_index = LIMBS.index(self.base_limb)
         others = [LIMBS.index(f) for f in self.support if f != self.base_limb]

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wbqp.fast import command_twists
+from wbqp.fast import command_twists, default_priorities
 from wbqp.kinematics import Kinematics
-from wbqp.robot import LIMBS, FloatArray, LimbName
+from wbqp.robot import LIMBS, FloatArray, IntArray, LimbName
 from wbqp.scenario import EMBEDDED, References, role_codes
 
 
@@ -29,8 +29,12 @@ class Command:
     com_velocity: FloatArray  # u (3,) [m/s]
     body_angular_velocity: FloatArray  # w_o,d (3,) [rad/s]
 
+    priorities: IntArray | None = None  # (N_SLOTS,) int64 per task slot; None: the paper's
+
     def __post_init__(self) -> None:
         self.role_codes = role_codes(self.roles)  # for the compiled kernels
+        if self.priorities is None:
+            self.priorities = default_priorities(self.role_codes)
 
     @classmethod
     def of(
@@ -102,4 +106,4 @@ def build_command(refs: References, kin: Kinematics, u: FloatArray) -> Command:
         refs.body_gain,
         *MAX_FEEDBACK,
     )
-    return Command(refs.base_index, refs.roles, twists, u, w_d)
+    return Command(refs.base_index, refs.roles, twists, u, w_d, refs.priorities)

@@ -145,7 +145,7 @@ def compiled_tick(
             k.cols,
             k.ncols,
             base,
-            r.roles,
+            r.priorities,
             k.twists,
             k.u,
             k.w_d,
@@ -336,7 +336,12 @@ class CompiledTick(Tick):
         lb, ub = self.bounds
         if status == CASCADE:
             cmd = Command(
-                refs.base_index, refs.roles, self.twists.copy(), self.u.copy(), self.w_d.copy()
+                refs.base_index,
+                refs.roles,
+                self.twists.copy(),
+                self.u.copy(),
+                self.w_d.copy(),
+                refs.priorities,
             )
             return self.advance(kin, refs, qp.finish(kin, cmd, lb, ub))
         kin.q = q_next

@@ -24,19 +24,71 @@ damping). `wbqp.fast.qp_resolution` does all that in one compiled call. Set
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
-from wbqp.fast import INSIDE, RANK_TOL, SLOT_BODY, SLOT_COM, qp_resolution, qp_stack
+from wbqp.fast import (
+    INSIDE,
+    N_SLOTS,
+    RANK_TOL,
+    SLOT_BODY,
+    SLOT_COM,
+    SLOT_STILL,
+    qp_resolution,
+    qp_stack,
+)
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
 from wbqp.linalg import singular_damping
-from wbqp.robot import LIMBS, FloatArray, Robot
+from wbqp.robot import LIMBS, FloatArray, IntArray, Robot
 from wbqp.solvers import Solution
 from wbqp.solvers.backends import Backend, make_backend
-from wbqp.stack import Level, StackBuilder
 from wbqp.tasks import Command
 
 MET = 1e-7  # a level whose residual norm is below this is met exactly
+
+
+@dataclass
+class Level:
+    """One priority level: stacked rows A x = b, and which rows belong to which task."""
+
+    name: str
+    A: FloatArray
+    b: FloatArray
+    tasks: list[tuple[str, slice]] = field(default_factory=list)
+
+
+def slot_label(slot: int, roles: tuple[str, ...]) -> str:
+    """The name of a task slot of `wbqp.fast.qp_stack` (as `unmet_tasks` reports it)."""
+    if slot < len(LIMBS):
+        return f"{roles[slot]} {LIMBS[slot]}"
+    if slot in (SLOT_COM, SLOT_BODY):
+        return "com" if slot == SLOT_COM else "body orientation"
+    return f"still {LIMBS[slot - SLOT_STILL]}"
+
+
+def levels_of(
+    A: FloatArray, b: FloatArray, index: IntArray, roles: tuple[str, ...], x_posture: FloatArray
+) -> list[Level]:
+    """The levels of a `qp_stack`, then the posture level x = x_posture."""
+    ends, spans = index[:N_SLOTS], index[N_SLOTS:].reshape(N_SLOTS, 2)
+    levels: list[Level] = []
+    start = 0
+    for end in ends:
+        if end == start:
+            continue
+        tasks = [
+            (slot_label(slot, roles), slice(s0 - start, s1 - start))
+            for slot, (s0, s1) in enumerate(spans)
+            if start <= s0 < s1 <= end
+        ]
+        tasks.sort(key=lambda task: task[1].start)
+        levels.append(Level(f"level {len(levels)}", A[start:end], b[start:end], tasks))
+        start = int(end)
+    n = A.shape[1]
+    levels.append(Level("posture", np.eye(n), x_posture, [("posture", slice(0, n))]))
+    return levels
 
 
 def lexicographic_lstsq(levels: list[Level], n: int) -> tuple[FloatArray, list[float]]:
@@ -82,7 +134,6 @@ class QpSolver:
         self.posture_gain = posture_gain
         self.unconstrained_first = unconstrained_first
         self.regularization = regularization
-        self._stack: StackBuilder | None = None
         self.q_nominal = robot.q_nominal[7:].copy()
         self.cols, self.ncols = robot.limb_cols, robot.limb_ncols
 
@@ -107,13 +158,12 @@ class QpSolver:
     def resolve(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
         """The tick in Python: the hierarchy without bounds by nullspace projections, then the
         cascade if that leaves the bounds [lb, ub] (always, with unconstrained_first off)."""
-        if self._stack is None or self._stack.kin is not kin:
-            self._stack = StackBuilder(kin, self.posture_gain)
-        stack = self._stack
-        levels = stack.build(cmd)
+        x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
+        A, b, B, c1, index = self.stack(kin, cmd)
+        levels = levels_of(A, b, index, cmd.roles, x_posture)
         x: FloatArray | None
         cascade = False
-        x, damping = lexicographic_lstsq(levels, stack.n)
+        x, damping = lexicographic_lstsq(levels, A.shape[1])
         if not self.unconstrained_first or np.any(x < lb - 1e-12) or np.any(x > ub + 1e-12):
             cascade = True
             x = self._cascade(levels, damping, lb, ub)
@@ -131,15 +181,15 @@ class QpSolver:
                 norm = float(np.linalg.norm(r[rows]))
                 if norm > MET:
                     unmet[label] = norm
-        return Solution(
-            stack.velocity(x), unmet=unmet, active=self.limits.active(x, lb, ub), cascade=cascade
-        )
+        v = np.concatenate([B @ x[c1 - 6], x])
+        return Solution(v, unmet=unmet, active=self.limits.active(x, lb, ub), cascade=cascade)
 
-    def resolution(
-        self, kin: Kinematics, cmd: Command, x_posture: FloatArray, lb: FloatArray, ub: FloatArray
-    ) -> tuple[FloatArray, int, FloatArray]:
-        """`wbqp.fast.qp_resolution` on this tick: velocity, status, task residuals."""
-        stack = qp_stack(
+    def stack(
+        self, kin: Kinematics, cmd: Command
+    ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
+        """`wbqp.fast.qp_stack` on this tick: A, b, B, c1 and the index of levels and slots."""
+        assert cmd.priorities is not None
+        return qp_stack(
             kin.Jf,
             kin.Jcom,
             kin.positions,
@@ -148,12 +198,17 @@ class QpSolver:
             self.cols,
             self.ncols,
             cmd.base_index,
-            cmd.role_codes,
+            cmd.priorities,
             cmd.twists,
             cmd.com_velocity,
             cmd.body_angular_velocity,
         )
-        return qp_resolution(*stack, x_posture, lb, ub)
+
+    def resolution(
+        self, kin: Kinematics, cmd: Command, x_posture: FloatArray, lb: FloatArray, ub: FloatArray
+    ) -> tuple[FloatArray, int, FloatArray]:
+        """`wbqp.fast.qp_resolution` on this tick: velocity, status, task residuals."""
+        return qp_resolution(*self.stack(kin, cmd), x_posture, lb, ub)
 
     def _cascade(
         self, levels: list[Level], damping: list[float], lb: FloatArray, ub: FloatArray
@@ -184,13 +239,4 @@ class QpSolver:
 
 def unmet_tasks(residuals: FloatArray, roles: tuple[str, ...]) -> dict[str, float]:
     """Task label -> residual norm, for the task slots of `wbqp.fast.qp_resolution` over MET."""
-    unmet = {}
-    for slot in np.flatnonzero(residuals > MET):
-        if slot < len(LIMBS):
-            label = f"{roles[slot]} {LIMBS[slot]}"
-        elif slot in (SLOT_COM, SLOT_BODY):
-            label = "com" if slot == SLOT_COM else "body orientation"
-        else:
-            label = f"still {LIMBS[slot - SLOT_BODY - 1]}"
-        unmet[label] = float(residuals[slot])
-    return unmet
+    return {slot_label(int(i), roles): float(residuals[i]) for i in np.flatnonzero(residuals > MET)}
