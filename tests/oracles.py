@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from wbqp.command import Command
 from wbqp.kinematics import Kinematics
 from wbqp.robot import FloatArray, IntArray
-from wbqp.tasks import Command
 
 LEVELS = ("contacts", "balance", "held", "targets", "posture")
 

@@ -12,6 +12,7 @@ import pytest
 
 import wbqp
 from wbqp.cli import main
+from wbqp.robot import FEET
 
 from .conftest import TASKS, write_task
 
@@ -143,3 +144,124 @@ def test_the_readmes_python_block_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     assert code is not None
     monkeypatch.chdir(TASKS.parent)
     exec(compile(code.group(1), "README.md", "exec"), {})
+
+
+def _stack(
+    robot: wbqp.Robot, hand_priority: int | None = None
+) -> tuple[list, wbqp.FrameTask, wbqp.FrameTask]:  # type: ignore[type-arg]
+    left, right = (
+        wbqp.FrameTask("left_hand", hand_priority),
+        wbqp.FrameTask("right_hand", hand_priority),
+    )
+    tasks = [
+        wbqp.ContactTask("left_foot"),
+        wbqp.ContactTask("right_foot"),
+        wbqp.ComTask(kp=1.0, kc=6.0),
+        wbqp.BodyOrientationTask(gain=20.0),
+        left,
+        right,
+        wbqp.PostureTask(gain=1.0),
+    ]
+    return tasks, left, right
+
+
+def _hand_start(robot: wbqp.Robot, limb: str) -> np.ndarray:
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_nominal)
+    return data.oMf[robot.limbs[limb].frame_id].translation.copy()
+
+
+def _min_jerk(t: float, duration: float) -> float:
+    s = min(max(t / duration, 0.0), 1.0)
+    return s**3 * (10 - 15 * s + 6 * s * s)
+
+
+@pytest.mark.parametrize("solver", ["qp", "fsem"])
+def test_task_objects_equal_the_task_file(solver: str) -> None:
+    """The first phase of tasks/stretch_arms.yaml written with task objects, targets set in
+    code tick by tick as the scenario sets them (minimum jerk, secant feedforward): the same
+    configurations to 1e-9."""
+    file_ctl = wbqp.Controller.from_task(TASKS / "stretch_arms.yaml", solver=solver)
+    robot, dt = file_ctl.robot, file_ctl.dt
+    tasks, left, right = _stack(robot)
+    ctl = wbqp.Controller.from_tasks(robot, tasks, dt=dt, solver=solver)
+    offset = np.array([0.3, 0.0, 0.1])
+    starts = {task: _hand_start(robot, task.limb) for task in (left, right)}
+    q_file, q = file_ctl.q0.copy(), ctl.q0.copy()
+    for k in range(400):  # phase 1: 2 s
+        s = _min_jerk(k * dt, 2.0)
+        rate = (_min_jerk((k + 1) * dt, 2.0) - s) / dt
+        for task, start in starts.items():
+            task.set_target(start + s * offset, twist=np.concatenate([rate * offset, np.zeros(3)]))
+        q = ctl.step(q).q_next
+        q_file = file_ctl.step(q_file).q_next
+        assert np.max(np.abs(q - q_file)) < 1e-9, k
+
+
+def test_priorities_decide_what_gives_way() -> None:
+    """Both hands 0.6 m forward, out of reach: by default (hands below balance) the CoM holds
+    and the hands fall short; with the hands above the CoM the CoM is given up for them."""
+    robot = wbqp.load_robot("talos")
+    errors = {}
+    for priority in (None, 0):
+        tasks, left, right = _stack(robot, priority)
+        ctl = wbqp.Controller.from_tasks(robot, tasks, dt=0.005)
+        for task in (left, right):
+            task.set_target(_hand_start(robot, task.limb) + np.array([0.6, 0.0, 0.0]))
+        q = ctl.q0.copy()
+        for _ in range(300):
+            step = ctl.step(q)
+            q = step.q_next
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, q)
+        com = pin.centerOfMass(robot.model, data, q)
+        hand = data.oMf[robot.limbs["left_hand"].frame_id].translation
+        errors[priority] = (
+            float(np.linalg.norm(com[:2] - step.com_ref[:2])),
+            float(np.linalg.norm(hand - left.position)),
+        )
+    assert errors[None][0] < 1e-3 < errors[0][0]  # the CoM held, then given up
+    assert errors[0][1] < errors[None][1]  # the hands get closer
+
+
+@pytest.mark.parametrize(
+    "make, words",
+    [
+        (lambda: wbqp.FrameTask("left_hand", priority=1.5), "an integer"),
+        (lambda: wbqp.FrameTask("left_hand", priority=True), "an integer"),
+        (lambda: wbqp.FrameTask("left_hand", priority=-1), "[0, 1000)"),
+        (lambda: wbqp.FrameTask("left_hnd"), "left_hand"),
+        (lambda: wbqp.ContactTask("left_hand"), "left_foot | right_foot"),
+        (lambda: wbqp.FrameTask("left_hand", gain=float("nan")), "finite"),
+        (lambda: wbqp.FrameTask("left_hand").set_target([0.0, np.nan, 0.0]), "finite"),
+        (lambda: wbqp.BodyOrientationTask().set_target(2 * np.eye(3)), "rotation"),
+        (lambda: wbqp.PositionLimit(braking=-1.0), "a_max"),
+    ],
+)
+def test_bad_task_objects_raise_typed_errors(make: object, words: str) -> None:
+    with pytest.raises(wbqp.ArgumentError) as info:
+        make()  # type: ignore[operator]
+    assert words in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize(
+    "edit, solver, words",
+    [
+        (lambda t: t.pop(5), "qp", "no task on right_hand"),
+        (lambda t: t.append(wbqp.JointHoldTask("left_hand")), "qp", "a second task on left_hand"),
+        (lambda t: t.append(wbqp.ComTask()), "qp", "a second com task"),
+        (lambda t: t.__setitem__(slice(0, 2), [wbqp.FrameTask(f) for f in FEET]), "qp", "Contact"),
+        (lambda t: t.append("posture"), "qp", "a wbqp task object"),
+        (lambda t: None, "placo", "qp | fsem"),
+        (lambda t: t.pop(3), "fsem", "BodyOrientationTask"),
+    ],
+)
+def test_bad_stacks_raise_typed_errors(edit: object, solver: str, words: str) -> None:
+    robot = wbqp.load_robot("talos")
+    tasks, _, _ = _stack(robot)
+    edit(tasks)  # type: ignore[operator]
+    with pytest.raises(wbqp.ArgumentError) as info:
+        wbqp.Controller.from_tasks(robot, tasks, dt=0.005, solver=solver)
+    assert words in str(info.value), str(info.value)
+    with pytest.raises(wbqp.ArgumentError, match="control period"):
+        wbqp.Controller.from_tasks(robot, _stack(robot)[0], dt=float("nan"))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from wbqp.command import build_command
 from wbqp.fast import (
     INSIDE,
     N_SLOTS,
@@ -25,7 +26,6 @@ from wbqp.run import run
 from wbqp.scenario import Scenario
 from wbqp.solvers.qp import QpSolver, lexicographic_lstsq, unmet_tasks
 from wbqp.taskfile import load_task
-from wbqp.tasks import build_command
 
 from .conftest import TASKS, random_configuration
 from .oracles import Level, StackBuilder

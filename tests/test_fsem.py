@@ -7,12 +7,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from wbqp.command import Command
 from wbqp.fast import cholesky_solve, damped_factor_into, gram
 from wbqp.kinematics import Kinematics, skew
 from wbqp.linalg import SIGMA_SAFE
 from wbqp.robot import HANDS, LIMBS, Robot
 from wbqp.solvers.fsem import FsemSolver
-from wbqp.tasks import Command
 
 from .conftest import random_configuration
 

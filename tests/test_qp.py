@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from wbqp.cli import main
+from wbqp.command import Command
 from wbqp.kinematics import Kinematics
 from wbqp.record import Measures, summary
 from wbqp.robot import Robot
@@ -18,7 +19,6 @@ from wbqp.solvers.backends import available_backends
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.qp import QpSolver, lexicographic_lstsq
 from wbqp.taskfile import load_task
-from wbqp.tasks import Command
 
 from .conftest import TASKS, write_task
 

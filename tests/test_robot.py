@@ -117,12 +117,12 @@ def test_task_with_a_bad_robot_config_exits_2(
 def test_body_joints_are_moved_by_the_qp_and_held_by_fsem(tmp_path: Path) -> None:
     """talos_full: torso, head and grippers free. FSEM holds them (the paper's body); the
     QP's lowest level may move them; both keep the feet and meet the targets."""
+    from wbqp.command import build_command
     from wbqp.kinematics import Kinematics
     from wbqp.run import run
     from wbqp.scenario import Scenario
     from wbqp.solvers.fsem import FsemSolver
     from wbqp.taskfile import load_task
-    from wbqp.tasks import build_command
 
     robot = load_robot("talos_full")
     assert robot.model.nv == 38

@@ -33,9 +33,9 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 # The public API (docs/api.md), loaded on first use: `import wbqp` stays light (the
 # command installs its signal handlers before pinocchio and the kernels load).
 _PUBLIC = {
-    "ArgumentError": "wbqp.controller",
+    "ArgumentError": "wbqp.errors",
     "Controller": "wbqp.controller",
-    "ScenarioEndedError": "wbqp.controller",
+    "ScenarioEndedError": "wbqp.errors",
     "Step": "wbqp.controller",
     "InputError": "wbqp.errors",
     "RobotConfigError": "wbqp.errors",
@@ -45,6 +45,14 @@ _PUBLIC = {
     "load_robot": "wbqp.robot",
     "TaskFile": "wbqp.taskfile",
     "load_task": "wbqp.taskfile",
+    "BodyOrientationTask": "wbqp.tasks",
+    "ComTask": "wbqp.tasks",
+    "ContactTask": "wbqp.tasks",
+    "FrameTask": "wbqp.tasks",
+    "JointHoldTask": "wbqp.tasks",
+    "PostureTask": "wbqp.tasks",
+    "PositionLimit": "wbqp.limits",
+    "VelocityLimit": "wbqp.limits",
 }
 __all__ = [  # noqa: RUF022 (the order of _PUBLIC)
     "__version__",
@@ -60,13 +68,37 @@ __all__ = [  # noqa: RUF022 (the order of _PUBLIC)
     "load_robot",
     "TaskFile",
     "load_task",
+    "BodyOrientationTask",
+    "ComTask",
+    "ContactTask",
+    "FrameTask",
+    "JointHoldTask",
+    "PostureTask",
+    "PositionLimit",
+    "VelocityLimit",
 ]
 
 if TYPE_CHECKING:
-    from wbqp.controller import ArgumentError, Controller, ScenarioEndedError, Step
-    from wbqp.errors import InputError, RobotConfigError, TaskFileError, WbqpError
+    from wbqp.controller import Controller, Step
+    from wbqp.errors import (
+        ArgumentError,
+        InputError,
+        RobotConfigError,
+        ScenarioEndedError,
+        TaskFileError,
+        WbqpError,
+    )
+    from wbqp.limits import PositionLimit, VelocityLimit
     from wbqp.robot import Robot, load_robot
     from wbqp.taskfile import TaskFile, load_task
+    from wbqp.tasks import (
+        BodyOrientationTask,
+        ComTask,
+        ContactTask,
+        FrameTask,
+        JointHoldTask,
+        PostureTask,
+    )
 
 
 def __getattr__(name: str) -> Any:

@@ -22,39 +22,32 @@ Each `step(q, zmp)` at tick k (period dt):
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from wbqp.command import build_command
 from wbqp.contacts import ContactKeeper
 from wbqp.control.disturbance import Disturbance
 from wbqp.control.posture import PostureController
-from wbqp.errors import InputError, WbqpError
+from wbqp.control.stability import discrete_instability, omega_n
+from wbqp.errors import ArgumentError, ScenarioEndedError
 from wbqp.fast import damped_hierarchy
 from wbqp.kinematics import Kinematics
+from wbqp.limits import JointLimits, Limit, PositionLimit, VelocityLimit
 from wbqp.robot import FloatArray, Robot
 from wbqp.scenario import References, Scenario
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile, load_task
-from wbqp.tasks import build_command
+from wbqp.tasks import ComTask, PostureTask, Task, TaskStack
 from wbqp.tick import Tick, make_tick
 from wbqp.zmp import ZmpMeter
 
 SOLVERS = ("qp", "fsem", "placo")
-
-
-class ArgumentError(InputError):
-    """A bad argument to the Python API (a configuration, a ZMP, a solver name)."""
-
-    def __init__(self, name: str, found: str, expected: str) -> None:
-        super().__init__(None, name, found, expected)
-
-
-class ScenarioEndedError(WbqpError):
-    """`step` after the task's last tick: `reset()` starts again."""
 
 
 @dataclass
@@ -98,39 +91,93 @@ def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
 
 
 class Controller:
-    """The balance controller of a task file, one `step` per tick (module docstring)."""
+    """The balance controller, one `step` per tick (module docstring). Made from a task file
+    (`from_task`) or from task objects (`from_tasks`)."""
 
     def __init__(
-        self, task: TaskFile, robot: Robot, solver: str = "qp", backend: Solver | None = None
+        self,
+        robot: Robot,
+        dt: float,
+        source: Callable[[], Scenario | TaskStack],
+        solver: Solver,
+        solver_name: str,
+        gains: tuple[float, float],
+        disturbance: Disturbance | None = None,
     ) -> None:
-        """`solver` names the resolution; `backend`, if given, is that solver's object."""
-        self.task, self.robot, self.solver_name = task, robot, solver
-        self.dt = task.dt
-        self.solver = backend or make_solver(solver, robot, task)
+        """`source` makes the references anew (at reset); `gains` are k_p, k_c of Eq. (30).
+        Use `from_task` or `from_tasks`."""
+        self.robot, self.dt, self.solver, self.solver_name = robot, dt, solver, solver_name
+        self._source, self.gains, self.disturbance = source, gains, disturbance
         self.kin = Kinematics(robot)
-        self.meter = ZmpMeter(robot, task.dt)
+        self.meter = ZmpMeter(robot, dt)
         self.contacts = ContactKeeper(robot)
-        d = task.disturbance
-        self.disturbance = Disturbance(d.amplitude, d.rate, d.seed, d.stop_at)
         self.q0 = robot.q_nominal.copy()
         self._warm_up()
         self.reset()
 
     @classmethod
     def from_task(cls, task: str | Path | TaskFile, solver: str = "qp") -> Controller:
-        """The controller of a task file (a path, or a TaskFile with its robot loaded)."""
+        """The controller of a task file (a path, or a TaskFile whose robot is loaded)."""
         if solver not in SOLVERS:
             raise ArgumentError("solver", repr(solver), " | ".join(SOLVERS))
         if isinstance(task, TaskFile):
             from wbqp.robot import load_robot
 
-            return cls(task, load_robot(task.robot, tuple(task.lock_joints)), solver)
+            return cls.of_task(task, load_robot(task.robot, tuple(task.lock_joints)), solver)
         loaded, robot = load_task(task)
-        return cls(loaded, robot, solver)
+        return cls.of_task(loaded, robot, solver)
+
+    @classmethod
+    def of_task(
+        cls, task: TaskFile, robot: Robot, solver: str = "qp", backend: Solver | None = None
+    ) -> Controller:
+        """The controller of a loaded task file; `backend`, if given, is the solver object."""
+        d = task.disturbance
+        return cls(
+            robot,
+            task.dt,
+            lambda: Scenario(task, robot),
+            backend or make_solver(solver, robot, task),
+            solver,
+            (task.controller.kp, task.controller.kc),
+            Disturbance(d.amplitude, d.rate, d.seed, d.stop_at),
+        )
+
+    @classmethod
+    def from_tasks(
+        cls,
+        robot: Robot,
+        tasks: Sequence[Task | PostureTask],
+        dt: float,
+        solver: str = "qp",
+        limits: Sequence[Limit] = (PositionLimit(), VelocityLimit()),
+        qp_backend: str = "daqp",
+    ) -> Controller:
+        """The controller of task objects (wbqp.tasks): their targets, set in code between
+        steps, are each tick's references; `limits` bound the QP's joint rates."""
+        if isinstance(dt, bool) or not (isinstance(dt, float | int) and 0 < dt <= 0.1):
+            raise ArgumentError("dt", repr(dt), "a control period in (0, 0.1] s")
+        stack = TaskStack(tasks, float(dt))
+        com = stack.com or ComTask()
+        if solver == "qp":
+            posture = stack.posture.gain if stack.posture is not None else 0.0
+            limit = JointLimits.of(robot, limits)
+            engine: Solver = QpSolver(robot, backend=qp_backend, posture_gain=posture, limits=limit)
+        elif solver == "fsem":
+            if stack.com is None or stack.body is None:
+                raise ArgumentError("tasks", "no ComTask or BodyOrientationTask", "both for fsem")
+            engine = FsemSolver(robot)
+        else:
+            raise ArgumentError("solver", repr(solver), "qp | fsem with task objects")
+        why = discrete_instability(com.kp, com.kc, omega_n(robot.nominal_com[2]), float(dt))
+        if why is not None:
+            raise ArgumentError("ComTask gains", f"unstable at dt = {dt} s: {why}", "stable gains")
+        return cls(robot, float(dt), lambda: stack, engine, solver, (com.kp, com.kc))
 
     @property
-    def n_ticks(self) -> int:
-        return self.scenario.n_ticks
+    def n_ticks(self) -> int | None:
+        """The task file's ticks; None for task objects (no end)."""
+        return self.scenario.n_ticks if isinstance(self.scenario, Scenario) else None
 
     @property
     def tick(self) -> int:
@@ -139,8 +186,10 @@ class Controller:
 
     def reset(self) -> None:
         """Back to tick 0: new references, controller state and ZMP history."""
-        self.scenario = Scenario(self.task, self.robot)
-        self.posture = PostureController(self.task.controller.kp, self.task.controller.kc, self.dt)
+        self.scenario = self._source()
+        if isinstance(self.scenario, TaskStack):
+            self.scenario.reset()
+        self.posture = PostureController(*self.gains, self.dt)
         self._tick: Tick = make_tick(self.robot, self.solver, self.posture, self.contacts, self.dt)
         self._k = 0
         self._history: list[FloatArray] = []  # the last three measured q
@@ -156,7 +205,7 @@ class Controller:
     def step(self, q: FloatArray, zmp: FloatArray | None = None) -> Step:
         """One tick from the measured configuration q (robot.model) and, optionally, the
         measured ZMP [x, y] in the world frame [m]; see the module docstring."""
-        if self._k >= self.n_ticks:
+        if self.n_ticks is not None and self._k >= self.n_ticks:
             raise ScenarioEndedError(
                 f"the task has {self.n_ticks} ticks and all were stepped; reset() starts again"
             )
@@ -174,7 +223,7 @@ class Controller:
             p, c_ddot = self.meter.at(a, b, q)
             if measured is not None:
                 p = measured
-        eps = self.disturbance.at(k * self.dt)
+        eps = np.zeros(2) if self.disturbance is None else self.disturbance.at(k * self.dt)
         start = time.perf_counter()
         q_next, sol = self._tick(self.kin, refs, p, c_ddot, eps)
         tick_s = kinematics_s + time.perf_counter() - start
@@ -226,7 +275,7 @@ class Controller:
         kernels does not land in the first timed tick (0.2 s from the cache); for the QP
         also what finishes a tick near a singularity or on its bounds (the first such tick
         would otherwise pay 10-20 ms)."""
-        kin, scenario = self.kin, Scenario(self.task, self.robot)
+        kin, scenario = self.kin, self._source()
         kin.update(self.q0)
         refs = scenario.at(0, kin)
         solver = self.solver
@@ -237,6 +286,8 @@ class Controller:
             solver.resolve(kin, cmd, lb, ub)
             n = len(lb)  # and the damped hierarchy's SVD, which loads LAPACK on its first call
             damped_hierarchy(np.eye(1, n), np.zeros(1), np.ones(4, dtype=np.int64), np.zeros(n))
-        posture = PostureController(self.task.controller.kp, self.task.controller.kc, self.dt)
+        if isinstance(scenario, TaskStack):
+            scenario.reset()
+        posture = PostureController(*self.gains, self.dt)
         tick = make_tick(self.robot, solver, posture, self.contacts, self.dt)
         tick(kin, refs, kin.c[:2].copy(), np.zeros(3), np.zeros(2))

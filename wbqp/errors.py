@@ -27,6 +27,17 @@ class InputError(WbqpError):
         self.found = found
 
 
+class ArgumentError(InputError):
+    """A bad argument to the Python API (a configuration, a ZMP, a task, a solver name)."""
+
+    def __init__(self, name: str, found: str, expected: str) -> None:
+        super().__init__(None, name, found, expected)
+
+
+class ScenarioEndedError(WbqpError):
+    """`Controller.step` after the task's last tick: `reset()` starts again."""
+
+
 class TaskFileError(InputError):
     """A task file that does not follow the contract (docs/task-files.md)."""
 

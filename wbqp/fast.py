@@ -277,7 +277,7 @@ def command_twists(
     max_w: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Every limb's feedback twist ff + sat(gain [p_ref - p; log(R_ref R^T)]) [m/s, rad/s]
-    (gain 0: none) and the body's (wbqp.tasks.build_command)."""
+    (gain 0: none) and the body's (wbqp.command.build_command)."""
     n = positions.shape[0]
     twists = np.zeros((n, 6))
     for i in range(n):

@@ -10,15 +10,59 @@ A joint found outside its range may only move back towards it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numba import njit
 
+from wbqp.errors import ArgumentError
 from wbqp.robot import FloatArray, Robot
 
 VELOCITY_MARGIN = 1e-5  # relative
 
 
+class PositionLimit:
+    """Joint position limits of the URDF, with braking at `braking` [rad/s^2] before a stop."""
+
+    def __init__(self, braking: float = 20.0) -> None:
+        if not (isinstance(braking, int | float) and np.isfinite(braking) and braking >= 0):
+            raise ArgumentError(
+                "PositionLimit.braking", repr(braking), "a finite a_max >= 0 [rad/s^2]"
+            )
+        self.braking = float(braking)
+
+    def bounds(self, robot: Robot, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+        """(lb, ub) on q' [rad/s] at q over dt [s]."""
+        return JointLimits(robot, True, False, self.braking).bounds(q, dt)
+
+
+class VelocityLimit:
+    """Joint velocity limits of the URDF (less VELOCITY_MARGIN of them)."""
+
+    def bounds(self, robot: Robot, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+        """(lb, ub) on q' [rad/s]."""
+        return JointLimits(robot, False, True).bounds(q, dt)
+
+
+Limit = PositionLimit | VelocityLimit
+
+
 class JointLimits:
+    """The limits a QP applies, as one compiled call per tick (`joint_bounds`): their
+    intersection, position (with braking) and velocity as switched on."""
+
+    @classmethod
+    def of(cls, robot: Robot, limits: Sequence[Limit]) -> JointLimits:
+        for i, limit in enumerate(limits):
+            if not isinstance(limit, PositionLimit | VelocityLimit):
+                raise ArgumentError(
+                    f"limits[{i}]", repr(limit)[:60], "PositionLimit or VelocityLimit"
+                )
+        position = [limit for limit in limits if isinstance(limit, PositionLimit)]
+        braking = min((limit.braking for limit in position), default=0.0)
+        velocity = any(isinstance(limit, VelocityLimit) for limit in limits)
+        return cls(robot, bool(position), velocity, braking)
+
     def __init__(
         self, robot: Robot, position: bool = True, velocity: bool = True, braking: float = 20.0
     ) -> None:

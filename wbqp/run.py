@@ -101,11 +101,13 @@ def run(
 ) -> RunRecord:
     """Run `task` with solver `solver_name` (or the given `solver`): a loop of
     `Controller.step` fed its own q_next (see the module docstring)."""
-    ctl = Controller(task, robot, solver_name, solver)
-    T = ctl.n_ticks + 1
+    ctl = Controller.of_task(task, robot, solver_name, solver)
+    scenario = ctl.scenario
+    assert isinstance(scenario, Scenario)
+    T = scenario.n_ticks + 1
     rec = RunRecord(
         robot=robot,
-        scenario=ctl.scenario,
+        scenario=scenario,
         solver=solver_name,
         q=np.zeros((T, robot.model.nq)),
         com_ref=np.zeros((T, 3)),

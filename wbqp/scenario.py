@@ -88,6 +88,27 @@ class PackedReferences(structref.StructRefProxy):
 structref.define_proxy(PackedReferences, PackedReferencesType, list(PACKED))  # type: ignore[no-untyped-call]
 
 
+class Packer:
+    """A `PackedReferences` whose buffers stay the same objects, refilled each tick."""
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, np.ndarray] = {
+            name: np.zeros(shape, dtype) for name, (shape, dtype) in PACKED.items()
+        }
+        self.packed = PackedReferences(*self._buffers.values())  # type: ignore[no-untyped-call]
+
+    def pack(self, refs: References) -> None:
+        """Copy the tick's arrays into the buffers; refs.packed is then the record."""
+        buffers = self._buffers
+        buffers["indices"][:] = refs.base_index, refs.foot_index
+        buffers["body_gain"][0] = refs.body_gain
+        buffers["roles"][:] = role_codes(refs.roles)
+        for name in PACKED:
+            if name not in ("indices", "body_gain", "roles"):
+                buffers[name][:] = getattr(refs, name)
+        refs.packed = self.packed
+
+
 @dataclass
 class References:
     """What the task file asks for at one tick."""
@@ -270,10 +291,7 @@ class Scenario:
         self.held: dict[LimbName, pin.SE3] = {}  # support feet: where their support began
         self.last_held: dict[LimbName, pin.SE3] = {}  # each foot's last support placement
         self.walks: list[WalkPlan] = []
-        self._buffers: dict[str, np.ndarray] = {
-            name: np.zeros(shape, dtype) for name, (shape, dtype) in PACKED.items()
-        }
-        self.packed = PackedReferences(*self._buffers.values())  # type: ignore[no-untyped-call]
+        self.packer = Packer()
 
     def phase_at(self, tick: int) -> int:
         """Index of the phase running at `tick` (the last phase holds at the final tick)."""
@@ -301,19 +319,8 @@ class Scenario:
             refs = plan.at(index, t, self.dt, self.last_held)
         self._hold_supports(refs, kin)
         refs.fill_arrays(self.task.controller.task_gain, self.dt)
-        self._pack(refs)
+        self.packer.pack(refs)
         return refs
-
-    def _pack(self, refs: References) -> None:
-        """Copy the tick's arrays into the packed buffers (refs.packed)."""
-        buffers = self._buffers
-        buffers["indices"][:] = refs.base_index, refs.foot_index
-        buffers["body_gain"][0] = refs.body_gain
-        buffers["roles"][:] = role_codes(refs.roles)
-        for name in PACKED:
-            if name not in ("indices", "body_gain", "roles"):
-                buffers[name][:] = getattr(refs, name)
-        refs.packed = self.packed
 
     def _hold_supports(self, refs: References, kin: Kinematics) -> None:
         """Support feet are held where their support began; a lifted foot is let go."""

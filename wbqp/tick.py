@@ -3,7 +3,7 @@
 In order, each step the kernel of its own module:
   1. u by the posture law, Eq. (30) (`wbqp.control.posture.posture_law`), plus the
      disturbance of Eq. (27);
-  2. the Command's feedback twists (`wbqp.fast.command_twists`, see wbqp.tasks);
+  2. the Command's feedback twists (`wbqp.fast.command_twists`, see wbqp.command);
   3. the resolution: FSEM (`wbqp.fast.fsem_rates`) or the QP's hierarchy without bounds as
      one projection, kept when it applies and is inside the joint bounds
      (`wbqp.limits.joint_bounds`, `wbqp.fast.qp_equality_solution`);
@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 from numba.experimental import structref
 
+from wbqp.command import MAX_FEEDBACK, Command, build_command
 from wbqp.contacts import ContactKeeper, advance
 from wbqp.control.posture import PostureController, posture_law
 from wbqp.fast import (
@@ -41,7 +42,6 @@ from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.qp import QpSolver
-from wbqp.tasks import MAX_FEEDBACK, Command, build_command
 from wbqp.tree import tree_kinematics
 
 DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports

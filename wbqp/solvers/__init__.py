@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from wbqp.command import Command
 from wbqp.kinematics import Kinematics
 from wbqp.robot import FloatArray
-from wbqp.tasks import Command
 
 
 @dataclass

@@ -17,11 +17,11 @@ q_i' = 0 and so move with the body. Pseudoinverses are damped only near singular
 
 from __future__ import annotations
 
+from wbqp.command import Command
 from wbqp.fast import fsem_rates
 from wbqp.kinematics import Kinematics
 from wbqp.robot import Robot
 from wbqp.solvers import Solution
-from wbqp.tasks import Command
 
 
 class FsemSolver:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from wbqp.command import Command
 from wbqp.fast import (
     INSIDE,
     N_SLOTS,
@@ -44,7 +45,6 @@ from wbqp.linalg import singular_damping
 from wbqp.robot import LIMBS, FloatArray, IntArray, Robot
 from wbqp.solvers import Solution
 from wbqp.solvers.backends import Backend, make_backend
-from wbqp.tasks import Command
 
 MET = 1e-7  # a level whose residual norm is below this is met exactly
 
@@ -127,10 +127,12 @@ class QpSolver:
         unconstrained_first: bool = True,
         warm_start: bool = False,
         regularization: float = 1e-10,
+        limits: JointLimits | None = None,
     ) -> None:
+        """`limits` replaces the position and velocity switches when given."""
         self.robot = robot
         self.backend: Backend = make_backend(backend, warm_start)
-        self.limits = JointLimits(robot, position_limits, velocity_limits)
+        self.limits = limits or JointLimits(robot, position_limits, velocity_limits)
         self.posture_gain = posture_gain
         self.unconstrained_first = unconstrained_first
         self.regularization = regularization
