@@ -135,15 +135,16 @@ def test_unknown_solver_and_the_end_of_the_task() -> None:
         ctl.step(q)
 
 
-def test_the_readmes_python_block_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_readmes_python_blocks_run(monkeypatch: pytest.MonkeyPatch) -> None:
     import re
 
     readme = (TASKS.parent / "README.md").read_text()
-    section = readme[readme.index("## Python API") :]
-    code = re.search(r"```python\n(.*?)```", section, re.S)
-    assert code is not None
+    section = readme[readme.index("## Python API") : readme.index("## Commands")]
+    blocks = re.findall(r"```python\n(.*?)```", section, re.S)
+    assert len(blocks) == 2
     monkeypatch.chdir(TASKS.parent)
-    exec(compile(code.group(1), "README.md", "exec"), {})
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), {})
 
 
 def _stack(
