@@ -2,7 +2,8 @@
 
 `StackBuilder`: the paper's resolution as a stack of equality tasks A x = b on the joint
 rates x = q', built from pinocchio-side Jacobians in numpy (the product builds it in
-`wbqp.fast.qp_stack`, compiled, with per-slot priorities; this is the default priorities').
+`qp_stack` of wbqp.solvers.hierarchy, compiled, with per-slot priorities; this is the
+default priorities').
 
 The base limb's contact is eliminated as the paper does (Eq. 16): the free-flyer velocity is
 v[:6] = B q_1' (`Kinematics.base_limb_body_map`), so v = E x with E = [B S_1; I] and a

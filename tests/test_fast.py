@@ -6,24 +6,15 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.command import build_command
-from wbqp.fast import (
-    INSIDE,
-    N_SLOTS,
-    cholesky_into,
-    cholesky_solve,
-    damped_hierarchy,
-    log3,
-    log3_error,
-    qp_equality_solution,
-    qp_stack,
-    well_conditioned,
-)
+from wbqp.kernels.linalg import SIGMA_SAFE, cholesky_into, cholesky_solve, well_conditioned
+from wbqp.kernels.so3 import log3, log3_error
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
-from wbqp.linalg import SIGMA_SAFE
 from wbqp.robot import Robot
+from wbqp.roles import N_SLOTS
 from wbqp.run import run
 from wbqp.scenario import Scenario
+from wbqp.solvers.hierarchy import INSIDE, damped_hierarchy, qp_equality_solution, qp_stack
 from wbqp.solvers.qp import QpSolver, lexicographic_lstsq, unmet_tasks
 from wbqp.taskfile import load_task
 

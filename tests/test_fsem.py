@@ -8,9 +8,8 @@ import pinocchio as pin
 import pytest
 
 from wbqp.command import Command
-from wbqp.fast import cholesky_solve, damped_factor_into, gram
+from wbqp.kernels.linalg import SIGMA_SAFE, cholesky_solve, damped_factor_into, gram
 from wbqp.kinematics import Kinematics, skew
-from wbqp.linalg import SIGMA_SAFE
 from wbqp.robot import HANDS, LIMBS, Robot
 from wbqp.solvers.fsem import FsemSolver
 
@@ -136,7 +135,7 @@ def test_fsem_meets_every_commanded_velocity_exactly(robot: Robot, support: str,
 
 
 def damped_pinv(J: np.ndarray) -> np.ndarray:
-    """J^T (J J^T + lambda^2 I)^-1 with the kernels' damping rule (wbqp.fast)."""
+    """J^T (J J^T + lambda^2 I)^-1 with the kernels' damping rule (wbqp.kernels.linalg)."""
     L = np.zeros((J.shape[0], J.shape[0]))
     damped_factor_into(gram(J), L)
     return np.asarray(cholesky_solve(L, J).T)

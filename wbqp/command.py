@@ -12,11 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from wbqp.fast import command_twists, default_priorities
+from wbqp.kernels.so3 import log3_error
 from wbqp.kinematics import Kinematics
 from wbqp.robot import LIMBS, FloatArray, IntArray, LimbName
-from wbqp.scenario import EMBEDDED, References, role_codes
+from wbqp.roles import EMBEDDED, default_priorities, role_codes
+from wbqp.scenario import References
 
 
 @dataclass
@@ -81,6 +83,48 @@ class Command:
 
     def role(self, limb: LimbName) -> str:
         return self.roles[LIMBS.index(limb)]
+
+
+@njit(cache=True)
+def _add_saturated(
+    out: np.ndarray, row: int, start: int, e: np.ndarray, gain: float, limit: float
+) -> None:
+    """out[row, start:start + 3] += sat(gain e): gain e scaled down to norm `limit`."""
+    scale = gain
+    norm = gain * np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    if norm > limit:
+        scale *= limit / norm
+    for k in range(3):
+        out[row, start + k] += scale * e[k]
+
+
+@njit(cache=True)
+def command_twists(
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    ref_pos: np.ndarray,
+    ref_rot: np.ndarray,
+    ref_twist: np.ndarray,
+    gains: np.ndarray,
+    R_o: np.ndarray,
+    body_rot: np.ndarray,
+    body_w: np.ndarray,
+    body_gain: float,
+    max_v: float,
+    max_w: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every limb's feedback twist ff + sat(gain [p_ref - p; log(R_ref R^T)]) [m/s, rad/s]
+    (gain 0: none) and the body's (wbqp.command.build_command)."""
+    n = positions.shape[0]
+    twists = np.zeros((n, 6))
+    for i in range(n):
+        if gains[i] > 0.0:
+            twists[i] = ref_twist[i]
+            _add_saturated(twists, i, 0, ref_pos[i] - positions[i], gains[i], max_v)
+            _add_saturated(twists, i, 3, log3_error(ref_rot[i], rotations[i]), gains[i], max_w)
+    w_d = body_w.copy().reshape(1, 3)
+    _add_saturated(w_d, 0, 0, log3_error(body_rot, R_o), body_gain, max_w)
+    return twists, w_d[0]
 
 
 MAX_FEEDBACK = (0.5, 2.0)  # saturation of the feedback term [m/s], [rad/s]

@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from wbqp.fast import log3_error, lu_solve, mm, mv, quat_to_rotation, rotation_to_quat
+from wbqp.kernels.linalg import lu_solve, mm, mv
+from wbqp.kernels.so3 import log3_error, quat_to_rotation, rotation_to_quat
 from wbqp.kinematics import Kinematics
 from wbqp.robot import FloatArray, Robot
 from wbqp.scenario import References

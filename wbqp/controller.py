@@ -34,13 +34,13 @@ from wbqp.control.disturbance import Disturbance
 from wbqp.control.posture import PostureController
 from wbqp.control.stability import discrete_instability, omega_n
 from wbqp.errors import ArgumentError, ScenarioEndedError
-from wbqp.fast import damped_hierarchy
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits, Limit, PositionLimit, VelocityLimit
 from wbqp.robot import FloatArray, Robot
 from wbqp.scenario import References, Scenario
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
+from wbqp.solvers.hierarchy import damped_hierarchy
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile, load_task
 from wbqp.tasks import ComTask, PostureTask, Task, TaskStack

@@ -17,17 +17,17 @@ w_n = sqrt(g / c_d,z) in motion phases, planned in walks.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cache
 
 import numpy as np
 import pinocchio as pin
 from numba.experimental import structref
 
-from wbqp.fast import N_SLOTS, Record, default_priorities
+from wbqp.kernels.record import Record
 from wbqp.kinematics import Kinematics
 from wbqp.planning.footsteps import walk_duration
 from wbqp.planning.walk import WalkPlan
 from wbqp.robot import FEET, HANDS, LIMBS, FloatArray, IntArray, LimbName, Robot
+from wbqp.roles import N_SLOTS, default_priorities, role_codes
 from wbqp.taskfile import MotionPhase, TaskFile, WalkPhase
 
 GRAVITY = 9.81  # [m/s^2]
@@ -48,20 +48,13 @@ class PoseReference:
     twist: FloatArray  # [v; w] world frame [m/s, rad/s]
 
 
-ROLES = ("base", "contact", "hold", "target", "still")  # what each limb does in a tick
-EMBEDDED = ("contact", "hold", "target")  # the roles with a desired twist (Eq. 10)
-
-
-@cache
-def role_codes(roles: tuple[str, ...]) -> np.ndarray:
-    """Each limb's role as its index in ROLES (the codes of wbqp.fast: BASE ... STILL)."""
-    return np.array([ROLES.index(role) for role in roles], dtype=np.int64)
-
-
 PACKED = {  # References' per-tick arrays as wbqp.tick.compiled_tick reads them
     "indices": ((2,), np.int64),  # base_index, foot_index
     "roles": ((4,), np.int64),  # role_codes
-    "priorities": ((N_SLOTS,), np.int64),  # each task slot's priority (wbqp.fast.qp_stack)
+    "priorities": (
+        (N_SLOTS,),
+        np.int64,
+    ),  # each task slot's priority (wbqp.solvers.hierarchy.qp_stack)
     "ref_pos": ((4, 3), np.float64),
     "ref_rot": ((4, 3, 3), np.float64),
     "ref_twist": ((4, 6), np.float64),

@@ -3,10 +3,10 @@
 In order, each step the kernel of its own module:
   1. u by the posture law, Eq. (30) (`wbqp.control.posture.posture_law`), plus the
      disturbance of Eq. (27);
-  2. the Command's feedback twists (`wbqp.fast.command_twists`, see wbqp.command);
-  3. the resolution: FSEM (`wbqp.fast.fsem_rates`) or the QP's hierarchy without bounds as
+  2. the Command's feedback twists (`wbqp.command.command_twists`, see wbqp.command);
+  3. the resolution: FSEM (`wbqp.solvers.fsem.fsem_rates`) or the QP's hierarchy without bounds as
      one projection, kept when it applies and is inside the joint bounds
-     (`wbqp.limits.joint_bounds`, `wbqp.fast.qp_equality_solution`);
+     (`wbqp.limits.joint_bounds`, `wbqp.solvers.hierarchy.qp_equality_solution`);
   4. q (+) v dt with the contacts held (`wbqp.contacts.advance`);
   5. the kinematics at the new configuration, for the next tick (`wbqp.tree`).
 It is the same sequence as the Python path (PostureController, build_command,
@@ -24,23 +24,17 @@ import numpy as np
 from numba import njit
 from numba.experimental import structref
 
-from wbqp.command import MAX_FEEDBACK, Command, build_command
+from wbqp.command import MAX_FEEDBACK, Command, build_command, command_twists
 from wbqp.contacts import ContactKeeper, advance
 from wbqp.control.posture import PostureController, posture_law
-from wbqp.fast import (
-    Record,
-    bounded_velocity,
-    command_twists,
-    fsem_rates,
-    qp_equality_solution,
-    qp_stack,
-)
+from wbqp.kernels.record import Record
 from wbqp.kinematics import Kinematics
 from wbqp.limits import joint_bounds
 from wbqp.robot import LIMBS, FloatArray, Robot
 from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
-from wbqp.solvers.fsem import FsemSolver
+from wbqp.solvers.fsem import FsemSolver, fsem_rates
+from wbqp.solvers.hierarchy import bounded_velocity, qp_equality_solution, qp_stack
 from wbqp.solvers.qp import QpSolver
 from wbqp.tree import tree_kinematics
 

@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from wbqp.fast import quat_to_rotation
+from wbqp.kernels.so3 import quat_to_rotation
 from wbqp.robot import REVOLUTE_JOINTS, FloatArray, IntArray
 
 

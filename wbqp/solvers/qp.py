@@ -15,10 +15,10 @@ inside the bounds it is the cascade's solution too (each level's bounded optimum
 better than the unbounded one, and that one is feasible), and no QP is needed; otherwise
 the cascade runs on the backend. When the stacked equalities have full row rank and no
 singular value under SIGMA_SAFE (the common case), every level is met and the hierarchy's
-solution is one projection, `wbqp.fast.qp_equality_solution`; otherwise it is found by
-nullspace projections level by level, damped near singularities (`wbqp.fast.
+solution is one projection, `wbqp.solvers.hierarchy.qp_equality_solution`; otherwise it is found by
+nullspace projections level by level, damped near singularities (`wbqp.solvers.hierarchy.
 damped_hierarchy`, compiled; `lexicographic_lstsq` is the same in Python, for the cascade's
-damping). `wbqp.fast.qp_resolution` does all that in one compiled call. Set
+damping). `wbqp.solvers.hierarchy.qp_resolution` does all that in one compiled call. Set
 `qp.unconstrained_first: false` to always run the cascade.
 """
 
@@ -29,22 +29,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wbqp.command import Command
-from wbqp.fast import (
-    INSIDE,
-    N_SLOTS,
-    RANK_TOL,
-    SLOT_BODY,
-    SLOT_COM,
-    SLOT_STILL,
-    qp_resolution,
-    qp_stack,
-)
+from wbqp.kernels.linalg import singular_damping
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
-from wbqp.linalg import singular_damping
 from wbqp.robot import LIMBS, FloatArray, IntArray, Robot
+from wbqp.roles import N_SLOTS, SLOT_BODY, SLOT_COM, SLOT_STILL
 from wbqp.solvers import Solution
 from wbqp.solvers.backends import Backend, make_backend
+from wbqp.solvers.hierarchy import INSIDE, RANK_TOL, qp_resolution, qp_stack
 
 MET = 1e-7  # a level whose residual norm is below this is met exactly
 
@@ -60,7 +52,7 @@ class Level:
 
 
 def slot_label(slot: int, roles: tuple[str, ...]) -> str:
-    """The name of a task slot of `wbqp.fast.qp_stack` (as `unmet_tasks` reports it)."""
+    """The name of a task slot of `qp_stack` (as `unmet_tasks` reports it)."""
     if slot < len(LIMBS):
         return f"{roles[slot]} {LIMBS[slot]}"
     if slot in (SLOT_COM, SLOT_BODY):
@@ -93,7 +85,7 @@ def levels_of(
 
 def lexicographic_lstsq(levels: list[Level], n: int) -> tuple[FloatArray, list[float]]:
     """The strict-priority least-squares solution without bounds (nullspace projections), and
-    each level's damping lambda^2: `wbqp.linalg.singular_damping` of the level's smallest
+    each level's damping lambda^2: `wbqp.kernels.linalg.singular_damping` of the level's smallest
     singular value in what the levels above leave free, zero away from singularities."""
     x = np.zeros(n)
     Z = np.eye(n)  # orthonormal basis of what the levels so far leave free
@@ -189,7 +181,7 @@ class QpSolver:
     def stack(
         self, kin: Kinematics, cmd: Command
     ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
-        """`wbqp.fast.qp_stack` on this tick: A, b, B, c1 and the index of levels and slots."""
+        """`qp_stack` on this tick: A, b, B, c1 and the index of levels and slots."""
         assert cmd.priorities is not None
         return qp_stack(
             kin.Jf,
@@ -209,7 +201,7 @@ class QpSolver:
     def resolution(
         self, kin: Kinematics, cmd: Command, x_posture: FloatArray, lb: FloatArray, ub: FloatArray
     ) -> tuple[FloatArray, int, FloatArray]:
-        """`wbqp.fast.qp_resolution` on this tick: velocity, status, task residuals."""
+        """`wbqp.solvers.hierarchy.qp_resolution` on this tick: velocity, status, task residuals."""
         return qp_resolution(*self.stack(kin, cmd), x_posture, lb, ub)
 
     def _cascade(
@@ -240,5 +232,5 @@ class QpSolver:
 
 
 def unmet_tasks(residuals: FloatArray, roles: tuple[str, ...]) -> dict[str, float]:
-    """Task label -> residual norm, for the task slots of `wbqp.fast.qp_resolution` over MET."""
+    """Task label -> residual norm, for the task slots of `qp_resolution` over MET."""
     return {slot_label(int(i), roles): float(residuals[i]) for i in np.flatnonzero(residuals > MET)}

@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.errors import ArgumentError
-from wbqp.fast import ABSENT, N_SLOTS, SLOT_BODY, SLOT_COM, SLOT_STILL
 from wbqp.kinematics import Kinematics
 from wbqp.robot import LIMBS, LimbName
+from wbqp.roles import ABSENT, N_SLOTS, SLOT_BODY, SLOT_COM, SLOT_STILL
 from wbqp.scenario import GRAVITY, Packer, PoseReference, References
 from wbqp.tasks.balance import BodyOrientationTask, ComTask
 from wbqp.tasks.limb import ContactTask, FrameTask, JointHoldTask

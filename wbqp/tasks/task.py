@@ -11,7 +11,7 @@ MAX_PRIORITY = 1000
 
 class Task:
     """A task of the stack. `priority` is an integer in [0, MAX_PRIORITY): levels are solved
-    in increasing order, each in what the levels above leave free (wbqp.fast.qp_stack).
+    in increasing order, each in what the levels above leave free (wbqp.solvers.hierarchy.qp_stack).
     Tasks of equal priority share a level. FSEM has no priorities: it meets every task."""
 
     kind = "task"

@@ -1,0 +1,194 @@
+"""Small dense linear algebra for the hot path, compiled with numba.
+
+Small matrices (6 x 6 Gram matrices of limb Jacobians, a 26-row task stack) are handled by
+hand-written Cholesky factorisations: at these sizes LAPACK's call overhead dominates.
+
+Pseudoinverse of a full-row-rank J (m x n, m <= n): J^+ = J^T (J J^T)^-1, exact. Damping
+follows `singular_damping` of the smallest singular value s_min; to avoid an
+eigen-decomposition every tick, s_min >= SIGMA_SAFE is first tested exactly by a Cholesky
+factorisation of J J^T - SIGMA_SAFE^2 I; only when that fails is s_min computed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Numerical filtering of the pseudoinverse (Maciejewski & Klein 1988; Nakamura's damped
+# least squares): no damping while the smallest singular value is above SIGMA_SAFE, then a
+# damping that grows smoothly to LAMBDA_MAX as it reaches zero.
+SIGMA_SAFE = 0.01
+LAMBDA_MAX = 0.03
+
+
+@njit(cache=True)
+def singular_damping(s_min: float) -> float:
+    """lambda^2 = (1 - (s_min / SIGMA_SAFE)^2) LAMBDA_MAX^2 when s_min < SIGMA_SAFE, else 0."""
+    return 0.0 if s_min >= SIGMA_SAFE else (1.0 - (s_min / SIGMA_SAFE) ** 2) * LAMBDA_MAX**2
+
+
+SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
+
+
+FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/inf assumptions)
+
+
+@njit(cache=True, fastmath=FAST)
+def cholesky_into(G: np.ndarray, shift: float, L: np.ndarray) -> bool:
+    """L (lower triangular, in place) with L L^T = G + shift I; whether that is positive
+    definite."""
+    n = G.shape[0]
+    for j in range(n):
+        s = G[j, j] + shift
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if s <= 1e-300:
+            return False
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j):
+            L[i, j] = 0.0
+        for i in range(j + 1, n):
+            t = G[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    return True
+
+
+@njit(cache=True, fastmath=FAST)
+def cholesky_solve_into(L: np.ndarray, X: np.ndarray) -> None:
+    """X <- (L L^T)^-1 X in place, X of shape (n, k)."""
+    n, k = X.shape
+    for c in range(k):
+        for i in range(n):
+            t = X[i, c]
+            for j in range(i):
+                t -= L[i, j] * X[j, c]
+            X[i, c] = t / L[i, i]
+        for i in range(n - 1, -1, -1):
+            t = X[i, c]
+            for j in range(i + 1, n):
+                t -= L[j, i] * X[j, c]
+            X[i, c] = t / L[i, i]
+
+
+@njit(cache=True)
+def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """X with (L L^T) X = B, B of shape (n, k)."""
+    X = B.copy()
+    cholesky_solve_into(L, X)
+    return X
+
+
+@njit(cache=True)
+def well_conditioned(G: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The Cholesky factor of the Gram matrix G = J J^T, and whether s_min(J) >= SIGMA_SAFE:
+    exactly when G - SIGMA_SAFE^2 I is positive definite, i.e. when its Cholesky works."""
+    L = np.zeros(G.shape)
+    safe = cholesky_into(G, -SIGMA2, L)
+    return L, cholesky_into(G, 0.0, L) and safe
+
+
+@njit(cache=True)
+def damped_factor_into(G: np.ndarray, L: np.ndarray) -> float:
+    """lambda^2 for the Gram matrix G = J J^T (module docstring), and L (in place) the
+    Cholesky factor of G + lambda^2 I."""
+    if cholesky_into(G, -SIGMA2, L):
+        cholesky_into(G, 0.0, L)
+        return 0.0
+    lam2 = singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0)))
+    cholesky_into(G, lam2, L)
+    return lam2
+
+
+# Products written out: numba's `@` calls BLAS, whose overhead is several times the
+# arithmetic of the small products here; above SMALL multiply-adds BLAS is used.
+SMALL = 4096
+
+
+@njit(cache=True, fastmath=FAST)
+def mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B."""
+    m, k = A.shape
+    n = B.shape[1]
+    if m * n * k > SMALL:
+        return np.ascontiguousarray(A) @ np.ascontiguousarray(B)
+    C = np.zeros((m, n))
+    for i in range(m):
+        for h in range(k):
+            a = A[i, h]
+            for j in range(n):
+                C[i, j] += a * B[h, j]
+    return C
+
+
+@njit(cache=True, fastmath=FAST)
+def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A @ x."""
+    m, k = A.shape
+    y = np.zeros(m)
+    for i in range(m):
+        t = 0.0
+        for h in range(k):
+            t += A[i, h] * x[h]
+        y[i] = t
+    return y
+
+
+@njit(cache=True, fastmath=FAST)
+def gram(J: np.ndarray) -> np.ndarray:
+    """J @ J.T."""
+    m, k = J.shape
+    if m * m * k > SMALL:
+        Jc = np.ascontiguousarray(J)
+        return Jc @ Jc.T
+    G = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            t = 0.0
+            for h in range(k):
+                t += J[i, h] * J[j, h]
+            G[i, j] = G[j, i] = t
+    return G
+
+
+@njit(cache=True)
+def columns(J: np.ndarray, cols: np.ndarray, n: int) -> np.ndarray:
+    """J[:, cols[:n]] (a copy)."""
+    out = np.empty((J.shape[0], n))
+    for k in range(n):
+        for i in range(J.shape[0]):
+            out[i, k] = J[i, cols[k]]
+    return out
+
+
+@njit(cache=True)
+def lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with A x = b for a small square A, by Gaussian elimination with partial pivoting;
+    NaN where A is singular to working precision (a pivot under 1e-13 of A's largest entry)."""
+    n = len(b)
+    M, x = A.copy(), b.copy()
+    tiny = 1e-13 * np.max(np.abs(A)) if n else 0.0
+    for k in range(n):
+        pivot = k
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > abs(M[pivot, k]):
+                pivot = i
+        if not abs(M[pivot, k]) > tiny:  # also NaN
+            x[:] = np.nan
+            return x
+        if pivot != k:
+            for j in range(n):
+                M[k, j], M[pivot, j] = M[pivot, j], M[k, j]
+            x[k], x[pivot] = x[pivot], x[k]
+        for i in range(k + 1, n):
+            f = M[i, k] / M[k, k]
+            for j in range(k, n):
+                M[i, j] -= f * M[k, j]
+            x[i] -= f * x[k]
+    for k in range(n - 1, -1, -1):
+        for j in range(k + 1, n):
+            x[k] -= M[k, j] * x[j]
+        x[k] /= M[k, k]
+    return x
