@@ -17,9 +17,9 @@ import pinocchio as pin
 
 from wbqp.planning.walk import sole_centre
 from wbqp.record import Measures
-from wbqp.robot import FEET
 from wbqp.run import run
 from wbqp.taskfile import load_task
+from wbqp.types import FEET
 
 ROOT = Path(__file__).resolve().parents[1]
 

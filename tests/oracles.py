@@ -29,7 +29,7 @@ import numpy as np
 
 from wbqp.command import Command
 from wbqp.kinematics import Kinematics
-from wbqp.robot import FloatArray, IntArray
+from wbqp.types import FloatArray, IntArray
 
 LEVELS = ("contacts", "balance", "held", "targets", "posture")
 

@@ -79,7 +79,7 @@ def test_an_internal_error_is_one_line_and_exit_1(
     def broken(*args: object) -> None:
         raise RuntimeError("a bug\nover two lines")
 
-    monkeypatch.setattr("wbqp.cli.load_task", broken)
+    monkeypatch.setattr("wbqp.run.load_task", broken)
     code, _, err = cli(capsys, "run", str(write_task(tmp_path, SHORT)))
     assert code == 1 and err == (
         "wbqp: internal error: RuntimeError: a bug (WBQP_DEBUG=1 shows the traceback)"
@@ -135,7 +135,7 @@ def test_output_paths_are_checked_before_the_run(
 ) -> None:
     task = write_task(tmp_path, SHORT)
     started = []
-    monkeypatch.setattr("wbqp.cli.load_task", lambda *a: started.append(a))  # never reached
+    monkeypatch.setattr("wbqp.run.load_task", lambda *a: started.append(a))  # never reached
     args = [o.format(d=tmp_path) for o in options]
     code, _, err = cli(capsys, command, str(task), *args)
     assert code == 2 and option in err and "\n" not in err, err

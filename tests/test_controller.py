@@ -12,7 +12,7 @@ import pytest
 
 import wbqp
 from wbqp.cli import main
-from wbqp.robot import FEET
+from wbqp.types import FEET
 
 from .conftest import TASKS, write_task
 

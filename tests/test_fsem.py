@@ -10,8 +10,9 @@ import pytest
 from wbqp.command import Command
 from wbqp.kernels.linalg import SIGMA_SAFE, cholesky_solve, damped_factor_into, gram
 from wbqp.kinematics import Kinematics, skew
-from wbqp.robot import HANDS, LIMBS, Robot
+from wbqp.robot import Robot
 from wbqp.solvers.fsem import FsemSolver
+from wbqp.types import HANDS, LIMBS
 
 from .conftest import random_configuration
 

@@ -7,7 +7,8 @@ import pinocchio as pin
 import pytest
 
 from wbqp.kinematics import Kinematics, motion_transform, skew
-from wbqp.robot import LIMBS, Robot
+from wbqp.robot import Robot
+from wbqp.types import LIMBS
 
 from .conftest import random_configuration
 

@@ -11,9 +11,9 @@ import pytest
 from wbqp.cli import main
 from wbqp.command import Command
 from wbqp.kinematics import Kinematics
-from wbqp.record import Measures, summary
+from wbqp.record import Measures, RunRecord, summary
 from wbqp.robot import Robot
-from wbqp.run import RunRecord, run
+from wbqp.run import run
 from wbqp.solvers import Solution
 from wbqp.solvers.backends import available_backends
 from wbqp.solvers.fsem import FsemSolver

@@ -10,7 +10,9 @@ import pytest
 
 from wbqp.cli import main
 from wbqp.errors import RobotConfigError
-from wbqp.robot import FEET, Robot, load_robot, robots_dir
+from wbqp.robot import Robot, load_robot
+from wbqp.robot_config import robots_dir
+from wbqp.types import FEET
 
 from .conftest import write_task
 

@@ -22,7 +22,7 @@ import pinocchio as pin
 import pytest
 
 import wbqp
-from wbqp.robot import LIMBS
+from wbqp.types import LIMBS
 
 from .conftest import TASKS
 

@@ -9,8 +9,9 @@ from scipy.linalg import null_space
 
 from wbqp.contacts import advance
 from wbqp.kinematics import LWA, Kinematics
-from wbqp.robot import LIMBS, Robot, load_robot
+from wbqp.robot import Robot, load_robot
 from wbqp.tree import chain_placement, integrate
+from wbqp.types import LIMBS
 
 from .conftest import random_configuration
 

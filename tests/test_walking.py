@@ -13,8 +13,9 @@ import pytest
 from wbqp.cli import main
 from wbqp.planning.footsteps import plan_steps, step_count, walk_duration
 from wbqp.planning.walk import WalkPlan, sole_centre, swing_pose
-from wbqp.robot import FEET, Robot
+from wbqp.robot import Robot
 from wbqp.taskfile import WalkConfig
+from wbqp.types import FEET
 from wbqp.zmp import signed_margin, support_polygon
 
 from .conftest import write_task

@@ -25,11 +25,13 @@ import pinocchio as pin
 
 from wbqp.kinematics import LWA
 from wbqp.record import Measures, summary
-from wbqp.robot import FEET, HANDS, LIMBS, Robot, models_share
+from wbqp.robot import Robot
+from wbqp.robot_config import models_share
 from wbqp.run import run
 from wbqp.solvers.backends import available_backends
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile, load_task
+from wbqp.types import FEET, HANDS, LIMBS
 
 ROOT = Path(__file__).resolve().parent.parent
 WARMUP = 20  # ticks left out of the statistics

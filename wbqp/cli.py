@@ -21,11 +21,9 @@ from wbqp.control.stability import GainReport
 from wbqp.controller import SOLVERS
 from wbqp.errors import InputError, WbqpError
 from wbqp.outputs import check_outputs, is_stdout, stdout_to_stderr, write_json
-from wbqp.record import Measures, footprint_corners, run_arrays, summary, write_npz
-from wbqp.run import RunRecord, run
+from wbqp.record import Measures, RunRecord, footprint_corners, run_arrays, write_npz
+from wbqp.run import run_task
 from wbqp.signals import Interrupted, install, interrupted_in, restore
-from wbqp.solvers.backends import available_backends
-from wbqp.taskfile import load_task
 
 out = Console()
 err = Console(stderr=True)
@@ -114,23 +112,15 @@ def _progress(enabled: bool) -> Any:
 def execute(
     task_path: Path, solver: str, show_progress: bool = True, qp_backend: str | None = None
 ) -> tuple[RunRecord, Measures, dict[str, Any]]:
-    task, robot = load_task(task_path)
-    if qp_backend is not None:
-        if qp_backend not in available_backends():
-            choices = ", ".join(available_backends())
-            raise InputError(None, "--qp-backend", repr(qp_backend), f"one of {choices}")
-        task = task.model_copy(update={"qp": task.qp.model_copy(update={"backend": qp_backend})})
+    """`wbqp.run.run_task`, with a progress bar on a terminal."""
     bar = _progress(show_progress)
     if bar is None:
-        rec = run(task, robot, solver)
-    else:
-        with bar:
-            job = bar.add_task(escape(f"{solver} {task_path.name}"), total=None)
-            rec = run(
-                task, robot, solver, progress=lambda k, n: bar.update(job, completed=k, total=n)
-            )
-    measures = Measures(rec)
-    return rec, measures, summary(rec, measures)
+        return run_task(task_path, solver, qp_backend)
+    with bar:
+        job = bar.add_task(escape(f"{solver} {task_path.name}"), total=None)
+        return run_task(
+            task_path, solver, qp_backend, lambda k, n: bar.update(job, completed=k, total=n)
+        )
 
 
 SUMMARY_ROWS = (

@@ -16,9 +16,9 @@ from numba import njit
 
 from wbqp.kernels.so3 import log3_error
 from wbqp.kinematics import Kinematics
-from wbqp.robot import LIMBS, FloatArray, IntArray, LimbName
 from wbqp.roles import EMBEDDED, default_priorities, role_codes
 from wbqp.scenario import References
+from wbqp.types import LIMBS, FloatArray, IntArray, LimbName
 
 
 @dataclass

@@ -15,9 +15,10 @@ from numba import njit
 from wbqp.kernels.linalg import lu_solve, mm, mv
 from wbqp.kernels.so3 import log3_error, quat_to_rotation, rotation_to_quat
 from wbqp.kinematics import Kinematics
-from wbqp.robot import FloatArray, Robot
+from wbqp.robot import Robot
 from wbqp.scenario import References
 from wbqp.tree import chain_placement, integrate
+from wbqp.types import FloatArray
 
 
 class ContactKeeper:

@@ -36,7 +36,7 @@ from wbqp.control.stability import discrete_instability, omega_n
 from wbqp.errors import ArgumentError, ScenarioEndedError
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits, Limit, PositionLimit, VelocityLimit
-from wbqp.robot import FloatArray, Robot
+from wbqp.robot import Robot
 from wbqp.scenario import References, Scenario
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
@@ -45,6 +45,7 @@ from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile, load_task
 from wbqp.tasks import ComTask, PostureTask, Task, TaskStack
 from wbqp.tick import Tick, make_tick
+from wbqp.types import FloatArray
 from wbqp.zmp import ZmpMeter
 
 SOLVERS = ("qp", "fsem", "placo")

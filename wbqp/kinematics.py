@@ -24,8 +24,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from wbqp.robot import LIMBS, FloatArray, Limb, LimbName, Robot
+from wbqp.robot import Limb, Robot
 from wbqp.tree import Tree, tree_kinematics
+from wbqp.types import LIMBS, FloatArray, LimbName
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

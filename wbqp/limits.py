@@ -16,7 +16,8 @@ import numpy as np
 from numba import njit
 
 from wbqp.errors import ArgumentError
-from wbqp.robot import FloatArray, Robot
+from wbqp.robot import Robot
+from wbqp.types import FloatArray
 
 VELOCITY_MARGIN = 1e-5  # relative
 

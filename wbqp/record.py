@@ -8,6 +8,7 @@ central differences, limits from the URDF.
 from __future__ import annotations
 
 import zipfile
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +18,79 @@ import pinocchio as pin
 from wbqp.control.stability import exact_stable, iss_bounds, lyapunov_condition, omega_n
 from wbqp.errors import InputError
 from wbqp.outputs import write_atomic
-from wbqp.robot import FEET, LIMBS, FloatArray, Robot, load_robot
-from wbqp.run import RunRecord
+from wbqp.robot import Robot, load_robot
+from wbqp.scenario import References, Scenario
+from wbqp.solvers import Solution
+from wbqp.types import FEET, LIMBS, FloatArray
 from wbqp.zmp import ZmpMeter, signed_margin, support_polygon
+
+
+@dataclass
+class RunRecord:
+    """Everything a run produced, per tick, in the reduced model (see wbqp.record)."""
+
+    robot: Robot
+    scenario: Scenario
+    solver: str
+    q: FloatArray  # (T, nq) reduced
+    com_ref: FloatArray  # (T, 3)
+    zmp_ref: FloatArray  # (T, 2)
+    support: FloatArray  # (T, 2) bool: left, right foot in support
+    target_ref: FloatArray  # (T, 4, 3) target position per limb, NaN where none
+    tick_time: FloatArray  # (T,) [s]
+    eps: FloatArray  # (T, 2) disturbance on the CoM velocity [m/s]
+    failures: int = 0
+    aborted: bool = False
+    unmet: dict[str, float] = field(default_factory=dict)  # task -> largest residual seen
+    unmet_ticks: dict[str, int] = field(default_factory=dict)  # task -> ticks it was not met
+    active_limits: dict[str, int] = field(default_factory=dict)  # joint -> ticks on a limit
+    cascade_ticks: int = 0  # ticks where the QP cascade ran
+    failure: str = ""  # what the solver said at the first failed tick
+    abort_reason: str = ""  # why the run stopped early, with the tick
+
+    def record_references(self, k: int, refs: References) -> None:
+        """Tick k's references, and each phase's goals the first time it is seen."""
+        self.com_ref[k] = refs.com
+        self.zmp_ref[k] = refs.zmp
+        self.support[k] = [foot in refs.support for foot in FEET]
+        for i, limb in enumerate(LIMBS):
+            if limb in refs.targeted:
+                self.target_ref[k, i] = refs.poses[limb].placement.translation
+        if refs.phase not in self.target_goals:
+            self.com_goals[refs.phase] = refs.com_goal.copy()
+            self.target_goals[refs.phase] = {
+                LIMBS.index(limb): end.translation.copy() for limb, end in refs.target_ends.items()
+            }
+
+    def record_solution(self, k: int, sol: Solution) -> None:
+        """What the solver said at tick k: failures, unmet tasks, active limits."""
+        if not sol.ok:
+            self.failures += 1
+            self.failure = self.failure or f"tick {k}: {sol.message}"
+        for name, residual in sol.unmet.items():
+            self.unmet[name] = max(self.unmet.get(name, 0.0), residual)
+            self.unmet_ticks[name] = self.unmet_ticks.get(name, 0) + 1
+        self.cascade_ticks += sol.cascade
+        for joint in sol.active:
+            self.active_limits[joint] = self.active_limits.get(joint, 0) + 1
+
+    def abort(self, tick: int, cause: str) -> None:
+        """Stop the run at `tick` for `cause`: the ticks before it are kept."""
+        self.aborted = True
+        self.abort_reason = f"tick {tick} (t = {tick * self.scenario.dt:.3f} s): {cause}"
+
+    def truncate(self, n: int) -> None:
+        """Keep the first n samples of every per-tick array."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                setattr(self, f.name, value[:n])
+
+    target_goals: dict[int, dict[int, FloatArray]] = field(
+        default_factory=dict
+    )  # phase -> limb -> end
+    com_goals: dict[int, FloatArray] = field(default_factory=dict)  # phase -> c_d at its end
+    ticks_done: int = 0
 
 
 class Measures:

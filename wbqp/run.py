@@ -10,86 +10,23 @@ run off, ends the run: the record keeps the ticks before and says why (`abort_re
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from wbqp.controller import Controller
-from wbqp.robot import FEET, LIMBS, FloatArray, Robot
-from wbqp.scenario import References, Scenario
+from wbqp.errors import InputError
+from wbqp.record import Measures, RunRecord, summary
+from wbqp.robot import Robot
+from wbqp.scenario import Scenario
 from wbqp.signals import raise_if_interrupted
-from wbqp.solvers import Solution, Solver
-from wbqp.taskfile import TaskFile
+from wbqp.solvers import Solver
+from wbqp.solvers.backends import available_backends
+from wbqp.taskfile import TaskFile, load_task
+from wbqp.types import LIMBS
 
 MAX_BASE_DISTANCE_M = 1000.0  # a base farther from the origin than this: the run diverged
-
-
-@dataclass
-class RunRecord:
-    """Everything a run produced, per tick, in the reduced model (see wbqp.record)."""
-
-    robot: Robot
-    scenario: Scenario
-    solver: str
-    q: FloatArray  # (T, nq) reduced
-    com_ref: FloatArray  # (T, 3)
-    zmp_ref: FloatArray  # (T, 2)
-    support: FloatArray  # (T, 2) bool: left, right foot in support
-    target_ref: FloatArray  # (T, 4, 3) target position per limb, NaN where none
-    tick_time: FloatArray  # (T,) [s]
-    eps: FloatArray  # (T, 2) disturbance on the CoM velocity [m/s]
-    failures: int = 0
-    aborted: bool = False
-    unmet: dict[str, float] = field(default_factory=dict)  # task -> largest residual seen
-    unmet_ticks: dict[str, int] = field(default_factory=dict)  # task -> ticks it was not met
-    active_limits: dict[str, int] = field(default_factory=dict)  # joint -> ticks on a limit
-    cascade_ticks: int = 0  # ticks where the QP cascade ran
-    failure: str = ""  # what the solver said at the first failed tick
-    abort_reason: str = ""  # why the run stopped early, with the tick
-
-    def record_references(self, k: int, refs: References) -> None:
-        """Tick k's references, and each phase's goals the first time it is seen."""
-        self.com_ref[k] = refs.com
-        self.zmp_ref[k] = refs.zmp
-        self.support[k] = [foot in refs.support for foot in FEET]
-        for i, limb in enumerate(LIMBS):
-            if limb in refs.targeted:
-                self.target_ref[k, i] = refs.poses[limb].placement.translation
-        if refs.phase not in self.target_goals:
-            self.com_goals[refs.phase] = refs.com_goal.copy()
-            self.target_goals[refs.phase] = {
-                LIMBS.index(limb): end.translation.copy() for limb, end in refs.target_ends.items()
-            }
-
-    def record_solution(self, k: int, sol: Solution) -> None:
-        """What the solver said at tick k: failures, unmet tasks, active limits."""
-        if not sol.ok:
-            self.failures += 1
-            self.failure = self.failure or f"tick {k}: {sol.message}"
-        for name, residual in sol.unmet.items():
-            self.unmet[name] = max(self.unmet.get(name, 0.0), residual)
-            self.unmet_ticks[name] = self.unmet_ticks.get(name, 0) + 1
-        self.cascade_ticks += sol.cascade
-        for joint in sol.active:
-            self.active_limits[joint] = self.active_limits.get(joint, 0) + 1
-
-    def abort(self, tick: int, cause: str) -> None:
-        """Stop the run at `tick` for `cause`: the ticks before it are kept."""
-        self.aborted = True
-        self.abort_reason = f"tick {tick} (t = {tick * self.scenario.dt:.3f} s): {cause}"
-
-    def truncate(self, n: int) -> None:
-        """Keep the first n samples of every per-tick array."""
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, np.ndarray):
-                setattr(self, f.name, value[:n])
-
-    target_goals: dict[int, dict[int, FloatArray]] = field(
-        default_factory=dict
-    )  # phase -> limb -> end
-    com_goals: dict[int, FloatArray] = field(default_factory=dict)  # phase -> c_d at its end
-    ticks_done: int = 0
 
 
 def run(
@@ -148,3 +85,22 @@ def run(
     if rec.aborted:
         rec.truncate(rec.ticks_done + 1)
     return rec
+
+
+def run_task(
+    path: Path,
+    solver: str,
+    qp_backend: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[RunRecord, Measures, dict[str, Any]]:
+    """A task file run with `solver` (and `qp_backend` for the cascade, overriding the
+    file's): the record, its measures, and the summary of docs/run-output.md."""
+    task, robot = load_task(path)
+    if qp_backend is not None:
+        if qp_backend not in available_backends():
+            choices = ", ".join(available_backends())
+            raise InputError(None, "--qp-backend", repr(qp_backend), f"one of {choices}")
+        task = task.model_copy(update={"qp": task.qp.model_copy(update={"backend": qp_backend})})
+    rec = run(task, robot, solver, progress)
+    measures = Measures(rec)
+    return rec, measures, summary(rec, measures)

@@ -26,9 +26,10 @@ from wbqp.kernels.record import Record
 from wbqp.kinematics import Kinematics
 from wbqp.planning.footsteps import walk_duration
 from wbqp.planning.walk import WalkPlan
-from wbqp.robot import FEET, HANDS, LIMBS, FloatArray, IntArray, LimbName, Robot
+from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS, default_priorities, role_codes
 from wbqp.taskfile import MotionPhase, TaskFile, WalkPhase
+from wbqp.types import FEET, HANDS, LIMBS, FloatArray, IntArray, LimbName
 
 GRAVITY = 9.81  # [m/s^2]
 

@@ -17,17 +17,10 @@ from pydantic import Discriminator, Field, Strict, Tag, model_validator
 
 from wbqp.control.stability import discrete_instability, omega_n
 from wbqp.errors import RobotConfigError, TaskFileError, field_error
-from wbqp.robot import (
-    FEET,
-    FootName,
-    LimbName,
-    Robot,
-    available_robots,
-    config_path,
-    load_robot,
-    robots_dir,
-)
+from wbqp.robot import Robot, load_robot
+from wbqp.robot_config import available_robots, config_path, robots_dir
 from wbqp.schema import StrictModel, read_yaml, validate
+from wbqp.types import FEET, FootName, LimbName
 
 
 def within(lo: float, hi: float, lo_open: bool = False) -> Any:

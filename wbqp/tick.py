@@ -30,13 +30,14 @@ from wbqp.control.posture import PostureController, posture_law
 from wbqp.kernels.record import Record
 from wbqp.kinematics import Kinematics
 from wbqp.limits import joint_bounds
-from wbqp.robot import LIMBS, FloatArray, Robot
+from wbqp.robot import Robot
 from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver, fsem_rates
 from wbqp.solvers.hierarchy import bounded_velocity, qp_equality_solution, qp_stack
 from wbqp.solvers.qp import QpSolver
 from wbqp.tree import tree_kinematics
+from wbqp.types import LIMBS, FloatArray
 
 DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
 CONSTANTS = (

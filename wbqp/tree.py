@@ -24,7 +24,8 @@ import pinocchio as pin
 from numba import njit
 
 from wbqp.kernels.so3 import quat_to_rotation
-from wbqp.robot import REVOLUTE_JOINTS, FloatArray, IntArray
+from wbqp.robot import REVOLUTE_JOINTS
+from wbqp.types import FloatArray, IntArray
 
 
 @dataclass(frozen=True)

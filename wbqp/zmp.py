@@ -15,7 +15,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial import ConvexHull
 
-from wbqp.robot import FloatArray, Robot
+from wbqp.robot import Robot
+from wbqp.types import FloatArray
 
 GRAVITY = 9.81  # [m/s^2]
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbqp.robot import FloatArray
+from wbqp.types import FloatArray
 
 MODES = 5
 

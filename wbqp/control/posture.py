@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from wbqp.robot import FloatArray
+from wbqp.types import FloatArray
 
 
 @njit(cache=True)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from wbqp.robot import FootName
 from wbqp.taskfile import WalkConfig
+from wbqp.types import FootName
 
 
 def other(foot: FootName) -> FootName:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import Polynomial
 
-from wbqp.robot import FloatArray
+from wbqp.types import FloatArray
 
 GRAVITY = 9.81  # [m/s^2]
 

@@ -16,8 +16,9 @@ import pinocchio as pin
 
 from wbqp.planning.footsteps import Segment, plan_steps
 from wbqp.planning.lipm import LipmPlan, min_jerk_poly, plan_com
-from wbqp.robot import FloatArray, FootName, LimbName, Robot
+from wbqp.robot import Robot
 from wbqp.taskfile import WalkConfig
+from wbqp.types import FloatArray, FootName, LimbName
 
 
 def sole_centre(robot: Robot, foot: FootName, placement: pin.SE3) -> FloatArray:

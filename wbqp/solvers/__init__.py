@@ -7,7 +7,7 @@ from typing import Protocol
 
 from wbqp.command import Command
 from wbqp.kinematics import Kinematics
-from wbqp.robot import FloatArray
+from wbqp.types import FloatArray
 
 
 @dataclass

@@ -19,7 +19,7 @@ import qpsolvers
 from scipy.sparse import csc_matrix
 
 from wbqp.errors import InputError
-from wbqp.robot import FloatArray
+from wbqp.types import FloatArray
 
 TOLERANCE = 1e-10  # absolute primal/dual residual asked of every backend
 

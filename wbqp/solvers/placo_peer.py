@@ -17,9 +17,11 @@ import pinocchio as pin
 
 from wbqp.command import Command
 from wbqp.kinematics import Kinematics
-from wbqp.robot import HANDS, LIMBS, Robot, models_share
+from wbqp.robot import Robot
+from wbqp.robot_config import models_share
 from wbqp.solvers import Solution
 from wbqp.taskfile import TaskFile
+from wbqp.types import HANDS, LIMBS
 
 WEIGHTS = {"balance": 1e3, "held": 1e2, "target": 1.0, "posture": 1e-6}
 

@@ -32,11 +32,12 @@ from wbqp.command import Command
 from wbqp.kernels.linalg import singular_damping
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
-from wbqp.robot import LIMBS, FloatArray, IntArray, Robot
+from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS, SLOT_BODY, SLOT_COM, SLOT_STILL
 from wbqp.solvers import Solution
 from wbqp.solvers.backends import Backend, make_backend
 from wbqp.solvers.hierarchy import INSIDE, RANK_TOL, qp_resolution, qp_stack
+from wbqp.types import LIMBS, FloatArray, IntArray
 
 MET = 1e-7  # a level whose residual norm is below this is met exactly
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbqp.robot import FloatArray
 from wbqp.tasks.limb import check_rotation, check_vector
 from wbqp.tasks.task import Task, check_gain
+from wbqp.types import FloatArray
 
 
 class ComTask(Task):

@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.errors import ArgumentError
-from wbqp.robot import FEET, LIMBS, FloatArray, LimbName
 from wbqp.tasks.task import Task, check_gain
+from wbqp.types import FEET, LIMBS, FloatArray, LimbName
 
 
 def check_limb(kind: str, limb: str, allowed: tuple[str, ...] = LIMBS) -> LimbName:

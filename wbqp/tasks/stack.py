@@ -10,13 +10,13 @@ import pinocchio as pin
 
 from wbqp.errors import ArgumentError
 from wbqp.kinematics import Kinematics
-from wbqp.robot import LIMBS, LimbName
 from wbqp.roles import ABSENT, N_SLOTS, SLOT_BODY, SLOT_COM, SLOT_STILL
 from wbqp.scenario import GRAVITY, Packer, PoseReference, References
 from wbqp.tasks.balance import BodyOrientationTask, ComTask
 from wbqp.tasks.limb import ContactTask, FrameTask, JointHoldTask
 from wbqp.tasks.posture import PostureTask
 from wbqp.tasks.task import Task
+from wbqp.types import LIMBS, LimbName
 
 LimbTask = ContactTask | FrameTask | JointHoldTask
 

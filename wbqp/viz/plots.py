@@ -14,9 +14,8 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.outputs import write_atomic
-from wbqp.record import Measures
-from wbqp.robot import FEET
-from wbqp.run import RunRecord
+from wbqp.record import Measures, RunRecord
+from wbqp.types import FEET
 from wbqp.zmp import support_polygon
 
 COLOURS = {"qp": "tab:blue", "fsem": "tab:orange", "placo": "tab:green"}

@@ -25,7 +25,8 @@ from pinocchio.visualize import MeshcatVisualizer
 
 from wbqp.errors import InputError
 from wbqp.outputs import write_atomic
-from wbqp.robot import FEET, FloatArray, Robot
+from wbqp.robot import Robot
+from wbqp.types import FEET, FloatArray
 from wbqp.zmp import support_polygon
 
 AWAY = (0.0, 0.0, -100.0)  # [m] where a hidden marker waits
