@@ -7,6 +7,8 @@ its own loop on the same references: per tick, its targets are set, `solve(True)
 needs and nothing else. Medians and 95th percentiles are over the ticks after a warm-up,
 repeated `repeats` times (the best repeat is kept, the others absorb the machine's noise).
 Every timed run is checked afterwards: no limit crossed, support feet in place, no failure.
+`loop` is the whole per-tick cost of a `Controller.step` loop on the task file, as a user's
+loop pays it: the references, the ZMP estimate and the argument checks included.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from wbqp.controller import Controller
 from wbqp.kinematics import LWA
 from wbqp.record import Measures, summary
 from wbqp.robot import Robot
@@ -95,6 +98,20 @@ def time_wbqp(
         results.append(stats(rec.tick_time[1:]))
         problems = check(summary(rec, Measures(rec)), solver)
     return best(results), problems
+
+
+def time_loop(task: TaskFile, robot: Robot, solver: str = "qp") -> dict[str, float]:
+    """The whole per-tick cost of a user's loop over `Controller.step` driven by the task
+    file: references, the ZMP estimate, checks, the tick; everything between two steps."""
+    ctl = Controller.of_task(task, robot, solver)
+    n = ctl.n_ticks or 0
+    times = np.zeros(n)
+    q = ctl.q0.copy()
+    for k in range(n):
+        start = time.perf_counter()
+        q = ctl.step(q).q_next
+        times[k] = time.perf_counter() - start
+    return stats(times)
 
 
 def time_floor(robot: Robot, q: np.ndarray, ticks: int) -> dict[str, float]:
@@ -243,8 +260,16 @@ def bench(
     out: dict[str, Any] = {"stacks": {}, "scaling": [], "problems": {}}
     for stack in stacks(tasks_dir):
         task, robot = load_task(stack.task)
-        runs: dict[str, list[dict[str, float]]] = {"qp": [], "fsem": [], "placo": [], "floor": []}
+        runs: dict[str, list[dict[str, float]]] = {
+            "qp": [],
+            "fsem": [],
+            "placo": [],
+            "floor": [],
+            "loop": [],
+        }
         for r in range(repeats):
+            say(f"{stack.name}: qp's whole loop ({r + 1}/{repeats})")
+            runs["loop"].append(time_loop(task, robot))
             for solver in ("qp", "fsem", "placo"):
                 say(f"{stack.name}: {solver} ({r + 1}/{repeats})")
                 timed, problems = (

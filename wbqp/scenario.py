@@ -233,10 +233,11 @@ class WalkPhasePlan:
     """A walk phase: the plan is made from the robot as it is at the walk's start."""
 
     def __init__(
-        self, phase: WalkPhase, robot: Robot, kin: Kinematics, base_limb: LimbName
+        self, phase: WalkPhase, robot: Robot, kin: Kinematics, base_limb: LimbName, dt: float
     ) -> None:
         feet = {foot: pin.SE3(kin.placement(foot)) for foot in FEET}
         self.plan = WalkPlan(phase.walk, robot, feet, kin.c.copy(), base_limb)  # type: ignore[arg-type]
+        self.plan.tabulate(dt)
         self.body = kin.R_o.copy()
         self.com_goal, _, _ = self.plan.lipm.com_at(self.plan.duration)
 
@@ -299,7 +300,7 @@ class Scenario:
             if isinstance(phase, MotionPhase):
                 self._plan = MotionPlan(phase, kin)
             else:
-                self._plan = WalkPhasePlan(phase, self.robot, kin, self.task.base_limb)
+                self._plan = WalkPhasePlan(phase, self.robot, kin, self.task.base_limb, self.dt)
                 self.walks.append(self._plan.plan)
             self._plan_index = index
         t = (tick - self.phase_starts[index]) * self.dt

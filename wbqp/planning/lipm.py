@@ -103,6 +103,27 @@ class LipmPlan:
         c[2] = self.c_z
         return c, v, a
 
+    def tabulate(self, times: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """c_d (n, 3), c_d'' (n, 3) and p_d (n, 2) at every time of `times` at once: the
+        values of `com_at` and `zmp_at`, segment by segment (a walk's references are
+        known when it is planned)."""
+        t = np.asarray(times, dtype=float)
+        j = np.clip(np.searchsorted(self.t0, t, side="right") - 1, 0, len(self.t0) - 1)
+        c, a, p = np.zeros((len(t), 3)), np.zeros((len(t), 3)), np.zeros((len(t), 2))
+        c[:, 2] = self.c_z
+        w = self.omega
+        for seg in np.unique(j):
+            mask = j == seg
+            tau = t[mask] - self.t0[seg]
+            ea, eb = np.exp(w * (tau - self.durations[seg])), np.exp(-w * tau)
+            for i in range(2):
+                P, _, ddP = self._c[seg][i]
+                A, B = self.A[seg, i], self.B[seg, i]
+                c[mask, i] = np.polyval(P, tau) + A * ea + B * eb
+                a[mask, i] = np.polyval(ddP, tau) + w * w * (A * ea + B * eb)
+                p[mask, i] = np.polyval(self._p[seg][i], tau)
+        return c, a, p
+
 
 def plan_com(
     zmp_segments: list[list[Polynomial]], durations: FloatArray, c0: FloatArray, c_z: float

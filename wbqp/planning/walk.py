@@ -80,6 +80,7 @@ class WalkPlan:
         ]
         self.lipm: LipmPlan = plan_com(zmp, np.array(durations), com, float(com[2]))
         self.duration = float(sum(durations))
+        self._grid: tuple[float, FloatArray, FloatArray, FloatArray] | None = None
 
     def _prints_at(self, j: int, feet: dict[FootName, pin.SE3]) -> dict[FootName, pin.SE3]:
         """Footprints after segment j."""
@@ -97,13 +98,31 @@ class WalkPlan:
             if seg.swing is not None and seg.end is not None
         ]
 
+    def tabulate(self, dt: float) -> None:
+        """The CoM and ZMP references of every tick of period dt [s], once: `at` then reads
+        them for times on that grid instead of evaluating the plan (about 100 us a tick)."""
+        ticks = int(np.ceil(self.duration / dt)) + 2
+        self._grid = (dt, *self.lipm.tabulate(np.arange(ticks) * dt))
+        starts = np.array([seg.t0 for seg in self.segments])
+        self._segments = np.clip(
+            np.searchsorted(starts, np.arange(ticks) * dt, side="right") - 1, 0, len(starts) - 1
+        )
+
     def at(self, t: float, dt: float, lift_off: dict[LimbName, pin.SE3]) -> WalkStep:
         """References at t [s] from the walk's start, with velocities as secants over the next
         dt [s]; `lift_off` holds where each foot was last held, the start of its swing."""
-        lipm = self.lipm
-        c, _, a = lipm.com_at(t)
-        v = (lipm.com_at(t + dt)[0] - c) / dt
-        seg: Segment = self.segments[segment_at(self.segments, t)]
+        k = round(t / dt)
+        grid = self._grid
+        if grid is not None and grid[0] == dt and abs(k * dt - t) < 1e-12 and k + 1 < len(grid[1]):
+            c, a, p = grid[1][k], grid[2][k], grid[3][k]
+            v = (grid[1][k + 1] - c) / dt
+            seg: Segment = self.segments[int(self._segments[k])]
+        else:
+            lipm = self.lipm
+            c, _, a = lipm.com_at(t)
+            v = (lipm.com_at(t + dt)[0] - c) / dt
+            p = lipm.zmp_at(t)
+            seg = self.segments[segment_at(self.segments, t)]
         swing_placement, swing_twist = None, None
         if seg.swing is not None and seg.end is not None:
             start, tau = lift_off[seg.swing], t - seg.t0
@@ -121,7 +140,7 @@ class WalkPlan:
             c,
             v,
             a,
-            lipm.zmp_at(t),
+            p,
             seg.swing,
             swing_placement,
             swing_twist,
