@@ -17,6 +17,7 @@ w_n = sqrt(g / c_d,z) in motion phases, planned in walks.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
@@ -103,6 +104,17 @@ class Packer:
         refs.packed = self.packed
 
 
+_IDENTITIES = np.tile(np.eye(3), (4, 1, 1))
+
+
+@cache
+def _default_priorities(roles: tuple[str, ...]) -> IntArray:
+    """The paper's priorities for these roles (read only: shared between ticks)."""
+    priorities = default_priorities(role_codes(roles))
+    priorities.setflags(write=False)
+    return priorities
+
+
 @dataclass
 class References:
     """What the task file asks for at one tick."""
@@ -128,7 +140,7 @@ class References:
     gains: FloatArray = field(default_factory=lambda: np.zeros(4))  # feedback gain [1/s], 0: none
     body_gain: float = 0.0  # [1/s]
     ref_pos: FloatArray = field(default_factory=lambda: np.zeros((4, 3)))
-    ref_rot: FloatArray = field(default_factory=lambda: np.tile(np.eye(3), (4, 1, 1)))
+    ref_rot: FloatArray = field(default_factory=lambda: _IDENTITIES.copy())
     ref_twist: FloatArray = field(default_factory=lambda: np.zeros((4, 6)))
     priorities: IntArray = field(default_factory=lambda: np.zeros(N_SLOTS, dtype=np.int64))
     packed: PackedReferences | None = None  # the same, as the compiled tick reads them
@@ -150,7 +162,7 @@ class References:
             roles.append("contact" if contact else "target" if limb in self.targeted else "hold")
             self.gains[i] = 1.0 / dt if contact else task_gain
         self.roles = tuple(roles)
-        self.priorities = default_priorities(role_codes(self.roles))
+        self.priorities = _default_priorities(self.roles)
         self.body_gain = task_gain
         self.base_index = LIMBS.index(self.base_limb)
         others = [LIMBS.index(f) for f in self.support if f != self.base_limb]
@@ -180,37 +192,46 @@ class MotionPlan:
             phase.body.rotation if phase.body else (0.0, 0.0, 0.0), dtype=float
         )
         self.ends: dict[LimbName, pin.SE3] = {}
+        # per target: begin, offset, rotation vector (None: none); what `at` does not redo
+        self.targets: list[tuple[LimbName, pin.SE3, FloatArray, FloatArray | None]] = []
         for target in phase.targets:
             begin = self.limbs[target.limb]
+            offset = np.asarray(target.offset, dtype=float)
             rotvec = np.asarray(target.rotation or (0.0, 0.0, 0.0), dtype=float)
             self.ends[target.limb] = pin.SE3(
-                pin.exp3(rotvec) @ begin.rotation, begin.translation + np.asarray(target.offset)
+                pin.exp3(rotvec) @ begin.rotation, begin.translation + offset
             )
+            self.targets.append((target.limb, begin, offset, rotvec if rotvec.any() else None))
+        self.targeted = tuple(t.limb for t in phase.targets)
+        self.still = tuple(h for h in HANDS if h not in self.targeted)
+        self.free_feet = {  # a free foot with no target holds its world pose
+            foot: PoseReference(self.limbs[foot], np.zeros(6))
+            for foot in FEET
+            if foot not in self.targeted
+        }
+        self.support = phase.support_feet()
 
     def at(
         self, index: int, t: float, duration: float, dt: float, base_limb: LimbName
     ) -> References:
-        phase = self.phase
         s, _, dds = min_jerk(t / duration, duration)
         ds = (min_jerk((t + dt) / duration, duration)[0] - s) / dt  # secant rate
         delta = self.com_goal - self.com
         com, com_v, com_a = self.com + s * delta, ds * delta, dds * delta
         poses: dict[LimbName, PoseReference] = {}
-        for target in phase.targets:
-            begin = self.limbs[target.limb]
-            offset = np.asarray(target.offset, dtype=float)
-            rotvec = np.asarray(target.rotation or (0.0, 0.0, 0.0), dtype=float)
-            placement = pin.SE3(
-                pin.exp3(s * rotvec) @ begin.rotation, begin.translation + s * offset
-            )
-            poses[target.limb] = PoseReference(
-                placement, np.concatenate([ds * offset, ds * rotvec])
-            )
-        for foot in FEET:
-            if foot not in poses:  # a free foot with no target holds its world pose
-                poses[foot] = PoseReference(self.limbs[foot], np.zeros(6))
-        supports = phase.support_feet()
-        targeted = tuple(t.limb for t in phase.targets)
+        for limb, begin, offset, rotvec in self.targets:
+            if rotvec is None:  # exp3(0) R = R exactly
+                placement = pin.SE3(begin.rotation, begin.translation + s * offset)
+                twist = np.concatenate([ds * offset, np.zeros(3)])
+            else:
+                placement = pin.SE3(
+                    pin.exp3(s * rotvec) @ begin.rotation, begin.translation + s * offset
+                )
+                twist = np.concatenate([ds * offset, ds * rotvec])
+            poses[limb] = PoseReference(placement, twist)
+        poses.update(self.free_feet)
+        supports = self.support
+        turning = self.body_rotvec.any()
         return References(
             phase=index,
             support=supports,
@@ -219,11 +240,11 @@ class MotionPlan:
             com_velocity=com_v,
             com_acceleration=com_a,
             zmp=com[:2] - com_a[:2] * com[2] / GRAVITY,
-            body_rotation=pin.exp3(s * self.body_rotvec) @ self.body,
+            body_rotation=pin.exp3(s * self.body_rotvec) @ self.body if turning else self.body,
             body_angular_velocity=ds * self.body_rotvec,
             poses=poses,
-            targeted=targeted,
-            still=tuple(h for h in HANDS if h not in targeted),
+            targeted=self.targeted,
+            still=self.still,
             com_goal=self.com_goal,
             target_ends=self.ends,
         )
@@ -290,6 +311,9 @@ class Scenario:
 
     def phase_at(self, tick: int) -> int:
         """Index of the phase running at `tick` (the last phase holds at the final tick)."""
+        i = self._plan_index
+        if i >= 0 and self.phase_starts[i] <= tick < self.phase_starts[i + 1]:
+            return i
         index = int(np.searchsorted(self.phase_starts, tick, side="right")) - 1
         return min(index, len(self.phases) - 1)
 
