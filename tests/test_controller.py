@@ -266,3 +266,28 @@ def test_bad_stacks_raise_typed_errors(edit: object, solver: str, words: str) ->
     assert words in str(info.value), str(info.value)
     with pytest.raises(wbqp.ArgumentError, match="control period"):
         wbqp.Controller.from_tasks(robot, _stack(robot)[0], dt=float("nan"))
+
+
+@pytest.mark.parametrize(
+    "script, words",
+    [
+        ("standing_reach.py", "unmet: []"),
+        ("measured_zmp_loop.py", "measured ZMP error at the end"),
+        ("plot_walk.py", "footholds"),
+    ],
+)
+def test_the_examples_run_on_the_public_api(tmp_path: Path, script: str, words: str) -> None:
+    import subprocess
+    import sys
+
+    path = TASKS.parent / "examples" / script
+    assert "wbqp.run" not in path.read_text() and "wbqp.taskfile" not in path.read_text()
+    out = subprocess.run(
+        [sys.executable, str(path)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
+    assert out.returncode == 0 and words in out.stdout, out.stderr
