@@ -32,7 +32,6 @@ CHROMIUM_FLAGS = [
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
-    "--virtual-time-budget=5000",  # [ms] of page time before the screenshot: meshes loaded
 ]
 
 SHORT = """\
