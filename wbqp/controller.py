@@ -67,7 +67,7 @@ class Step:
     zmp: FloatArray  # (2,) the ZMP fed to Eq. (30): measured, or estimated [m]
     eps: FloatArray  # (2,) the disturbance of Eq. (27) added to u [m/s]
     tick_s: float  # wall time of the kinematics and the tick [s]
-    references: References = field(repr=False)
+    references: References = field(repr=False)  # valid until the next step (reused)
     solution: Solution = field(repr=False)
 
 
@@ -238,8 +238,8 @@ class Controller:
             ok=sol.ok,
             unmet=sol.unmet,
             t=k * self.dt,
-            com_ref=refs.com,
-            zmp_ref=refs.zmp,
+            com_ref=refs.com.copy(),
+            zmp_ref=refs.zmp.copy(),
             zmp=p,
             eps=eps,
             tick_s=tick_s,

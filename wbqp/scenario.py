@@ -103,6 +103,17 @@ class Packer:
                 buffers[name][:] = getattr(refs, name)
         refs.packed = self.packed
 
+    def pack_moving(self, refs: References) -> None:
+        """Copy what changes within a motion phase (`MotionPlan.advance`)."""
+        for name in MOVING:
+            self._buffers[name][:] = getattr(refs, name)
+
+
+MOVING = (  # the packed arrays a motion phase changes from tick to tick
+    *("ref_pos", "ref_rot", "ref_twist", "body_rotation", "body_angular_velocity"),
+    *("com", "com_velocity", "zmp"),
+)
+
 
 _IDENTITIES = np.tile(np.eye(3), (4, 1, 1))
 
@@ -204,12 +215,36 @@ class MotionPlan:
             self.targets.append((target.limb, begin, offset, rotvec if rotvec.any() else None))
         self.targeted = tuple(t.limb for t in phase.targets)
         self.still = tuple(h for h in HANDS if h not in self.targeted)
-        self.free_feet = {  # a free foot with no target holds its world pose
+        self.free_feet: dict[LimbName, PoseReference] = {  # free feet hold their world pose
             foot: PoseReference(self.limbs[foot], np.zeros(6))
             for foot in FEET
             if foot not in self.targeted
         }
         self.support = phase.support_feet()
+
+    def advance(self, refs: References, t: float, duration: float, dt: float) -> None:
+        """`refs` (this phase's, from `at`) moved on to t [s]: what changes within a phase
+        (the CoM, the body, the targets), the same values `at` gives, in place."""
+        s, _, dds = min_jerk(t / duration, duration)
+        ds = (min_jerk((t + dt) / duration, duration)[0] - s) / dt  # secant rate
+        delta = self.com_goal - self.com
+        refs.com[:] = self.com + s * delta
+        refs.com_velocity[:] = ds * delta
+        refs.com_acceleration[:] = dds * delta
+        refs.zmp[:] = refs.com[:2] - refs.com_acceleration[:2] * refs.com[2] / GRAVITY
+        if self.body_rotvec.any():
+            refs.body_rotation[:] = pin.exp3(s * self.body_rotvec) @ self.body
+        refs.body_angular_velocity[:] = ds * self.body_rotvec
+        for limb, begin, offset, rotvec in self.targets:
+            i = LIMBS.index(limb)
+            refs.ref_pos[i] = begin.translation + s * offset
+            refs.ref_twist[i, :3] = ds * offset
+            if rotvec is not None:
+                refs.ref_rot[i] = pin.exp3(s * rotvec) @ begin.rotation
+                refs.ref_twist[i, 3:] = ds * rotvec
+            refs.poses[limb] = PoseReference(
+                pin.SE3(refs.ref_rot[i], refs.ref_pos[i]), refs.ref_twist[i].copy()
+            )
 
     def at(
         self, index: int, t: float, duration: float, dt: float, base_limb: LimbName
@@ -240,7 +275,9 @@ class MotionPlan:
             com_velocity=com_v,
             com_acceleration=com_a,
             zmp=com[:2] - com_a[:2] * com[2] / GRAVITY,
-            body_rotation=pin.exp3(s * self.body_rotvec) @ self.body if turning else self.body,
+            body_rotation=(
+                pin.exp3(s * self.body_rotvec) @ self.body if turning else self.body.copy()
+            ),
             body_angular_velocity=ds * self.body_rotvec,
             poses=poses,
             targeted=self.targeted,
@@ -308,6 +345,7 @@ class Scenario:
         self.last_held: dict[LimbName, pin.SE3] = {}  # each foot's last support placement
         self.walks: list[WalkPlan] = []
         self.packer = Packer()
+        self._refs: References | None = None  # a motion phase's, moved on tick by tick
 
     def phase_at(self, tick: int) -> int:
         """Index of the phase running at `tick` (the last phase holds at the final tick)."""
@@ -330,15 +368,19 @@ class Scenario:
         t = (tick - self.phase_starts[index]) * self.dt
         plan = self._plan
         if isinstance(plan, MotionPlan):
-            refs = plan.at(
-                index, t, self.phase_ticks[index] * self.dt, self.dt, self.task.base_limb
-            )
+            duration = self.phase_ticks[index] * self.dt
+            if self._refs is not None and self._refs.phase == index:
+                plan.advance(self._refs, t, duration, self.dt)
+                self.packer.pack_moving(self._refs)
+                return self._refs
+            refs = plan.at(index, t, duration, self.dt, self.task.base_limb)
         else:
             assert plan is not None
             refs = plan.at(index, t, self.dt, self.last_held)
         self._hold_supports(refs, kin)
         refs.fill_arrays(self.task.controller.task_gain, self.dt)
         self.packer.pack(refs)
+        self._refs = refs if isinstance(plan, MotionPlan) else None
         return refs
 
     def _hold_supports(self, refs: References, kin: Kinematics) -> None:
