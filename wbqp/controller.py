@@ -269,7 +269,7 @@ class Controller:
 
     @staticmethod
     def _check(x: FloatArray, name: str, n: int) -> FloatArray:
-        a = np.asarray(x, dtype=float)
+        a = x if isinstance(x, np.ndarray) and x.dtype == np.float64 else np.asarray(x, float)
         if a.shape != (n,):
             raise ArgumentError(name, f"an array of shape {a.shape}", f"shape ({n},)")
         if not np.all(np.isfinite(a)):

@@ -204,7 +204,7 @@ class MotionPlan:
         )
         self.ends: dict[LimbName, pin.SE3] = {}
         # per target: begin, offset, rotation vector (None: none); what `at` does not redo
-        self.targets: list[tuple[LimbName, pin.SE3, FloatArray, FloatArray | None]] = []
+        self.targets: list[tuple[LimbName, int, pin.SE3, FloatArray, FloatArray | None]] = []
         for target in phase.targets:
             begin = self.limbs[target.limb]
             offset = np.asarray(target.offset, dtype=float)
@@ -212,7 +212,8 @@ class MotionPlan:
             self.ends[target.limb] = pin.SE3(
                 pin.exp3(rotvec) @ begin.rotation, begin.translation + offset
             )
-            self.targets.append((target.limb, begin, offset, rotvec if rotvec.any() else None))
+            moving = rotvec if rotvec.any() else None
+            self.targets.append((target.limb, LIMBS.index(target.limb), begin, offset, moving))
         self.targeted = tuple(t.limb for t in phase.targets)
         self.still = tuple(h for h in HANDS if h not in self.targeted)
         self.free_feet: dict[LimbName, PoseReference] = {  # free feet hold their world pose
@@ -235,8 +236,7 @@ class MotionPlan:
         if self.body_rotvec.any():
             refs.body_rotation[:] = pin.exp3(s * self.body_rotvec) @ self.body
         refs.body_angular_velocity[:] = ds * self.body_rotvec
-        for limb, begin, offset, rotvec in self.targets:
-            i = LIMBS.index(limb)
+        for limb, i, begin, offset, rotvec in self.targets:
             refs.ref_pos[i] = begin.translation + s * offset
             refs.ref_twist[i, :3] = ds * offset
             if rotvec is not None:
@@ -254,7 +254,7 @@ class MotionPlan:
         delta = self.com_goal - self.com
         com, com_v, com_a = self.com + s * delta, ds * delta, dds * delta
         poses: dict[LimbName, PoseReference] = {}
-        for limb, begin, offset, rotvec in self.targets:
+        for limb, _, begin, offset, rotvec in self.targets:
             if rotvec is None:  # exp3(0) R = R exactly
                 placement = pin.SE3(begin.rotation, begin.translation + s * offset)
                 twist = np.concatenate([ds * offset, np.zeros(3)])
