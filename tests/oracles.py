@@ -23,25 +23,14 @@ when a target cannot be reached it keeps a held limb from moving to help it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from wbqp.command import Command
 from wbqp.kinematics import Kinematics
+from wbqp.solvers.qp import Level
 from wbqp.types import FloatArray, IntArray
 
 LEVELS = ("contacts", "balance", "held", "targets", "posture")
-
-
-@dataclass
-class Level:
-    """One priority level: stacked rows A x = b, and which rows belong to which task."""
-
-    name: str
-    A: FloatArray
-    b: FloatArray
-    tasks: list[tuple[str, slice]] = field(default_factory=list)
 
 
 class StackBuilder:

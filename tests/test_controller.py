@@ -291,3 +291,15 @@ def test_the_examples_run_on_the_public_api(tmp_path: Path, script: str, words: 
         timeout=600,
     )
     assert out.returncode == 0 and words in out.stdout, out.stderr
+
+
+def test_a_step_keeps_its_values_after_the_next_step() -> None:
+    """Step.v, com_ref and zmp_ref are the step's own: later steps do not overwrite them."""
+    ctl = wbqp.Controller.from_task(TASKS / "stretch_arms.yaml", solver="qp")
+    first = ctl.step(ctl.q0.copy())
+    v, com_ref, zmp_ref = first.v.copy(), first.com_ref.copy(), first.zmp_ref.copy()
+    q = first.q_next
+    for _ in range(300):
+        q = ctl.step(q).q_next
+    assert np.array_equal(first.v, v) and np.array_equal(first.com_ref, com_ref)
+    assert np.array_equal(first.zmp_ref, zmp_ref)

@@ -15,11 +15,11 @@ from wbqp.roles import N_SLOTS
 from wbqp.run import run
 from wbqp.scenario import Scenario
 from wbqp.solvers.hierarchy import INSIDE, damped_hierarchy, qp_equality_solution, qp_stack
-from wbqp.solvers.qp import QpSolver, lexicographic_lstsq, unmet_tasks
+from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq, unmet_tasks
 from wbqp.taskfile import load_task
 
 from .conftest import TASKS, random_configuration
-from .oracles import Level, StackBuilder
+from .oracles import StackBuilder
 
 
 def test_cholesky_solve_and_the_conditioning_test() -> None:

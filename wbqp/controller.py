@@ -211,11 +211,11 @@ class Controller:
             raise ScenarioEndedError(
                 f"the task has {self.n_ticks} ticks and all were stepped; reset() starts again"
             )
+        measured = None if zmp is None else self._check(zmp, "zmp", 2)
         q = self._measure(q)
         start = time.perf_counter()
         self._kinematics_at(q)
         kinematics_s = time.perf_counter() - start
-        measured = None if zmp is None else self._check(zmp, "zmp", 2)
         k = self._k
         refs = self.scenario.at(k, self.kin)
         history = self._history
@@ -233,7 +233,7 @@ class Controller:
         self._k += 1
         self._fresh, self._q_next = True, q_next
         return Step(
-            v=sol.v,
+            v=sol.v.copy(),  # the compiled tick's buffer, refilled next tick
             q_next=q_next,
             ok=sol.ok,
             unmet=sol.unmet,
