@@ -1,5 +1,8 @@
 """Test oracles written apart from the product's kernels.
 
+`pinocchio_zmp`: the multibody ZMP from pinocchio's difference and centroidal momentum rate
+(the product computes it in `wbqp.zmp.multibody_zmp`, compiled).
+
 `StackBuilder`: the paper's resolution as a stack of equality tasks A x = b on the joint
 rates x = q', built from pinocchio-side Jacobians in numpy (the product builds it in
 `qp_stack` of wbqp.solvers.hierarchy, compiled, with per-slot priorities; this is the
@@ -24,6 +27,7 @@ when a target cannot be reached it keeps a held limb from moving to help it.
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from wbqp.command import Command
 from wbqp.kinematics import Kinematics
@@ -88,3 +92,23 @@ def _stack(name: str, rows: list[tuple[str, FloatArray, FloatArray]]) -> Level:
     return Level(
         name, np.vstack([A for _, A, _ in rows]), np.concatenate([b for _, _, b in rows]), tasks
     )
+
+
+def zmp_from_momentum_rate(c: FloatArray, f: FloatArray, dL: FloatArray, mass: float) -> FloatArray:
+    """p = c - (c_z f + [L'_y, -L'_x]) / (f_z + m g) on flat ground (wbqp.zmp's docstring)."""
+    fz = f[2] + mass * 9.81
+    return np.array([c[0] - (c[2] * f[0] + dL[1]) / fz, c[1] - (c[2] * f[1] - dL[0]) / fz])
+
+
+def pinocchio_zmp(
+    model: pin.Model, q_prev: FloatArray, q: FloatArray, q_next: FloatArray, dt: float
+) -> tuple[FloatArray, FloatArray]:
+    """ZMP and CoM acceleration at q by central differences, with pinocchio alone."""
+    data = model.createData()
+    before = pin.difference(model, q_prev, q) / dt
+    after = pin.difference(model, q, q_next) / dt
+    dhg = pin.computeCentroidalMomentumTimeVariation(
+        model, data, q, 0.5 * (before + after), (after - before) / dt
+    )
+    mass = sum(inertia.mass for inertia in model.inertias)
+    return zmp_from_momentum_rate(data.com[0], dhg.linear, dhg.angular, mass), dhg.linear / mass

@@ -162,6 +162,12 @@ CASES = [
 ]
 
 
+def test_a_walk_of_next_to_no_distance_stands(tmp_path: Path) -> None:
+    """distance 1e-300 (found by tests/test_fuzz.py): no step, no division by zero."""
+    path = write_task(tmp_path, WALK.replace("distance: 0.6", "distance: 1.0e-300"))
+    assert main(["run", str(path), "--quiet", "--solver", "fsem"]) == 0
+
+
 def test_yaml_1_2_numbers_are_floats(tmp_path: Path) -> None:
     task, _ = load_task(write_task(tmp_path, GOOD.replace("dt: 0.005", "dt: 5e-3")))
     assert task.dt == 0.005

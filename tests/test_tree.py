@@ -10,7 +10,7 @@ from scipy.linalg import null_space
 from wbqp.contacts import advance
 from wbqp.kinematics import LWA, Kinematics
 from wbqp.robot import Robot, load_robot
-from wbqp.tree import chain_placement, integrate
+from wbqp.tree import Tree, chain_placement, integrate
 from wbqp.types import LIMBS
 
 from .conftest import random_configuration
@@ -128,3 +128,26 @@ def test_advance_puts_both_feet_back(robot: Robot) -> None:
     hands = np.concatenate([robot.limbs[h].idx_q for h in ("left_hand", "right_hand")])
     integrated = pin.integrate(robot.model, q, 0.005 * v)
     assert np.allclose(q_next[hands], integrated[hands], atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["talos", "g1", "romeo"])
+def test_centroidal_rate_and_difference_are_pinocchios(name: str) -> None:
+    """The compiled momentum rate at random (q, v, a) and the configuration difference."""
+    from wbqp.tree import centroidal_rate, configuration_difference
+
+    robot = load_robot(name)
+    model, data = robot.model, robot.model.createData()
+    tree = Tree.of(model, [])
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q0 = pin.integrate(model, robot.q_nominal, rng.normal(0, 0.5, model.nv))
+        q1 = pin.integrate(model, q0, rng.normal(0, 0.5, model.nv))
+        d = configuration_difference(tree.joints, q0, q1)
+        assert np.allclose(d, pin.difference(model, q0, q1), atol=1e-12)
+        v, a = rng.normal(0, 1, model.nv), rng.normal(0, 3, model.nv)
+        dh = pin.computeCentroidalMomentumTimeVariation(model, data, q0, v, a)
+        c, f, dL = centroidal_rate(
+            tree.joints, tree.axes, tree.placements, tree.inertias, tree.rotational, q0, v, a
+        )
+        assert np.allclose(c, data.com[0], atol=1e-12)
+        assert np.allclose(f, dh.linear, atol=1e-10) and np.allclose(dL, dh.angular, atol=1e-10)

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from wbqp.robot import Robot
-from wbqp.zmp import GRAVITY, ZmpMeter, signed_margin, support_polygon, zmp_from_momentum_rate
+from wbqp.zmp import GRAVITY, ZmpMeter, signed_margin, support_polygon
+
+from .conftest import random_configuration
+from .oracles import pinocchio_zmp, zmp_from_momentum_rate
 
 
 def test_point_mass_reduces_to_eq4() -> None:
@@ -39,3 +42,19 @@ def test_zmp_of_a_robot_at_rest_is_under_its_com(robot: Robot) -> None:
     p, c_ddot = ZmpMeter(robot, 0.005).at(q, q, q)
     com = pin.centerOfMass(robot.model, robot.model.createData(), q)
     assert np.allclose(p, com[:2], atol=1e-12) and np.allclose(c_ddot, 0.0)
+
+
+def test_the_compiled_zmp_is_pinocchios(robot: Robot) -> None:
+    """`ZmpMeter.at` (compiled: configuration differences, centroidal momentum rate, the
+    formula) against pinocchio's difference and computeCentroidalMomentumTimeVariation."""
+    import pinocchio as pin
+
+    rng = np.random.default_rng(7)
+    meter, dt = ZmpMeter(robot, 0.005), 0.005
+    for _ in range(20):
+        q = random_configuration(robot, rng)
+        q_prev = pin.integrate(robot.model, q, rng.normal(0, 0.01, robot.model.nv))
+        q_next = pin.integrate(robot.model, q, rng.normal(0, 0.01, robot.model.nv))
+        p, c_ddot = meter.at(q_prev, q, q_next)
+        p_ref, c_ddot_ref = pinocchio_zmp(robot.model, q_prev, q, q_next, dt)
+        assert np.allclose(p, p_ref, atol=1e-9) and np.allclose(c_ddot, c_ddot_ref, atol=1e-7)

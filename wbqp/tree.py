@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from wbqp.kernels.so3 import quat_to_rotation
+from wbqp.kernels.so3 import log3, quat_to_rotation
 from wbqp.robot import REVOLUTE_JOINTS
 from wbqp.types import FloatArray, IntArray
 
@@ -37,6 +37,7 @@ class Tree:
     axes: FloatArray  # (nj, 3): revolute axis in the joint frame (unit)
     placements: FloatArray  # (nj, 3, 4): [R | p] of M_j
     inertias: FloatArray  # (nj, 4): body mass [kg], its CoM in the joint frame [m]
+    rotational: FloatArray  # (nj, 3, 3): body inertia about its CoM, joint frame [kg m^2]
     frame_joints: IntArray  # (nf,): parent joint of each frame
     frame_placements: FloatArray  # (nf, 3, 4): frame placement in its parent joint's frame
 
@@ -57,6 +58,7 @@ class Tree:
             axes=axes,
             placements=np.array([_rt(M) for M in model.jointPlacements]),
             inertias=np.array([[body.mass, *body.lever] for body in model.inertias]),
+            rotational=np.array([body.inertia for body in model.inertias]),
             frame_joints=np.array([model.frames[f].parentJoint for f in frames], dtype=np.int64),
             frame_placements=np.array([_rt(model.frames[f].placement) for f in frames]),
         )
@@ -306,3 +308,103 @@ def tree_kinematics(
     _free_flyer_columns(
         Jcom, joints[1, 2], oR, com[0] - op[1, 0], com[1] - op[1, 1], com[2] - op[1, 2]
     )
+
+
+@njit(cache=True)
+def configuration_difference(joints: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """pinocchio's difference(q0, q1): log6(M0^-1 M1) for the free-flyer (body frame of M0),
+    q1 - q0 for revolute joints. nv = the last joint's v index + 1."""
+    nv = joints[len(joints) - 1, 2] + 1
+    out = np.zeros(nv)
+    iq, iv = joints[1, 1], joints[1, 2]
+    R0 = quat_to_rotation(q0[iq + 3], q0[iq + 4], q0[iq + 5], q0[iq + 6])
+    R1 = quat_to_rotation(q1[iq + 3], q1[iq + 4], q1[iq + 5], q1[iq + 6])
+    R = R0.T @ R1
+    p = R0.T @ (q1[iq : iq + 3] - q0[iq : iq + 3])
+    w = log3(R)
+    theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    theta = np.sqrt(theta2)
+    if theta < 1e-4:  # series of (1 - (t sin t) / (2 (1 - cos t))) / t^2
+        alpha = 1.0 / 12.0 + theta2 / 720.0
+    else:
+        alpha = (1.0 - theta * np.sin(theta) / (2.0 * (1.0 - np.cos(theta)))) / theta2
+    # V^-1 p = p - w x p / 2 + alpha w x (w x p)
+    a = np.array([w[1] * p[2] - w[2] * p[1], w[2] * p[0] - w[0] * p[2], w[0] * p[1] - w[1] * p[0]])
+    b = np.array([w[1] * a[2] - w[2] * a[1], w[2] * a[0] - w[0] * a[2], w[0] * a[1] - w[1] * a[0]])
+    for i in range(3):
+        out[iv + i] = p[i] - 0.5 * a[i] + alpha * b[i]
+        out[iv + 3 + i] = w[i]
+    for j in range(2, len(joints)):
+        out[joints[j, 2]] = q1[joints[j, 1]] - q0[joints[j, 1]]
+    return out
+
+
+@njit(cache=True)
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+@njit(cache=True)
+def centroidal_rate(
+    joints: np.ndarray,
+    axes: np.ndarray,
+    placements: np.ndarray,
+    inertias: np.ndarray,
+    rotational: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The CoM c, the rate of linear momentum f = m c'' and of angular momentum about the CoM
+    L' at (q, v, a) in pinocchio's conventions (the free-flyer's v[:6], a[:6] in its body
+    frame): pinocchio's computeCentroidalMomentumTimeVariation. Per body, world frame:
+    w, w' and the velocity v_O, acceleration a_O of the body point at the world origin,
+
+        w_j = w_p + a_j qd_j,                v_O,j = v_O,p + (p_j x a_j) qd_j,
+        w'_j = w'_p + a_j qdd_j + w_j x a_j qd_j,
+        a_O,j = a_O,p + (p_j x a_j) qdd_j + (w_j x (p_j x a_j) + v_O,j x a_j) qd_j,
+
+    then the CoM acceleration c''_j = a_O + w' x c_j + w x (v_O + w x c_j) and
+    L' = sum (c_j - c) x m_j c''_j + I_j w'_j + w_j x I_j w_j (I_j about c_j, world)."""
+    nj = len(joints)
+    oR, op, oa = np.zeros((nj, 3, 3)), np.zeros((nj, 3)), np.zeros((nj, 3))
+    forward_kinematics(joints, axes, placements, q, oR, op, oa)
+    w, wd = np.zeros((nj, 3)), np.zeros((nj, 3))
+    vO, aO = np.zeros((nj, 3)), np.zeros((nj, 3))
+    iv = joints[1, 2]
+    R, r = oR[1], op[1]
+    w[1] = R @ v[iv + 3 : iv + 6]
+    wd[1] = R @ a[iv + 3 : iv + 6]
+    vO[1] = R @ v[iv : iv + 3] + _cross(r, w[1])
+    aO[1] = R @ a[iv : iv + 3] + _cross(r, wd[1])
+    for j in range(2, nj):
+        parent, col = joints[j, 0], joints[j, 2]
+        qd, qdd = v[col], a[col]
+        axis = oa[j]
+        s_lin = _cross(op[j], axis)
+        w[j] = w[parent] + axis * qd
+        vO[j] = vO[parent] + s_lin * qd
+        wd[j] = wd[parent] + axis * qdd + _cross(w[j], axis) * qd
+        aO[j] = aO[parent] + s_lin * qdd + (_cross(w[j], s_lin) + _cross(vO[j], axis)) * qd
+    mass = 0.0
+    moment, f = np.zeros(3), np.zeros(3)
+    cs, accs = np.zeros((nj, 3)), np.zeros((nj, 3))
+    spin = np.zeros(3)
+    for j in range(1, nj):
+        m = inertias[j, 0]
+        c = op[j] + oR[j] @ inertias[j, 1:4]
+        cdot = vO[j] + _cross(w[j], c)
+        cdd = aO[j] + _cross(wd[j], c) + _cross(w[j], cdot)
+        cs[j], accs[j] = c, cdd
+        mass += m
+        moment += m * c
+        f += m * cdd
+        inertia = oR[j] @ rotational[j] @ oR[j].T
+        spin += inertia @ wd[j] + _cross(w[j], inertia @ w[j])
+    com = moment / mass
+    L = spin.copy()
+    for j in range(1, nj):
+        L += inertias[j, 0] * _cross(cs[j] - com, accs[j])
+    return com, f, L

@@ -13,35 +13,33 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 from scipy.spatial import ConvexHull
 
 from wbqp.robot import Robot
+from wbqp.tree import Tree, centroidal_rate, configuration_difference
 from wbqp.types import FloatArray
 
 GRAVITY = 9.81  # [m/s^2]
 
 
 class ZmpMeter:
-    """Multibody ZMP of a motion sampled every `dt` seconds."""
+    """Multibody ZMP of a motion sampled every `dt` seconds (compiled: `multibody_zmp`;
+    tests/test_zmp.py holds it to pinocchio's centroidal momentum rate)."""
 
     def __init__(self, robot: Robot, dt: float) -> None:
         self.model = robot.model
-        self.data = robot.model.createData()
+        self.tree = Tree.of(robot.model, [])
         self.dt = dt
-        self.mass = robot.total_mass_kg
 
     def at(
         self, q_prev: FloatArray, q: FloatArray, q_next: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         """ZMP (2,) [m] and CoM acceleration (3,) [m/s^2] at the middle of three samples."""
-        model, dt = self.model, self.dt
-        v_before = pin.difference(model, q_prev, q) / dt
-        v_after = pin.difference(model, q, q_next) / dt
-        v = 0.5 * (v_before + v_after)
-        a = (v_after - v_before) / dt
-        dhg = pin.computeCentroidalMomentumTimeVariation(model, self.data, q, v, a)
-        p = zmp_from_momentum_rate(self.data.com[0], dhg.linear, dhg.angular, self.mass)
-        return p, dhg.linear / self.mass
+        t = self.tree
+        return multibody_zmp(
+            t.joints, t.axes, t.placements, t.inertias, t.rotational, q_prev, q, q_next, self.dt
+        )
 
     def trajectory(self, qs: FloatArray) -> FloatArray:
         """ZMP (T, 2) of a configuration sequence; at rest before the first sample, at constant
@@ -58,10 +56,38 @@ class ZmpMeter:
         )
 
 
-def zmp_from_momentum_rate(c: FloatArray, f: FloatArray, dL: FloatArray, mass: float) -> FloatArray:
-    """The formula of the module docstring: c [m], f = m c'' [N], L' [N m] about the CoM."""
+@njit(cache=True, error_model="numpy")  # a robot in free fall (f_z + m g = 0): inf, not a raise
+def multibody_zmp(
+    joints: np.ndarray,
+    axes: np.ndarray,
+    placements: np.ndarray,
+    inertias: np.ndarray,
+    rotational: np.ndarray,
+    q_prev: np.ndarray,
+    q: np.ndarray,
+    q_next: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The module docstring's ZMP at q, with v and a by central differences on the
+    configuration manifold (wbqp.tree.configuration_difference), and c''."""
+    before = configuration_difference(joints, q_prev, q) / dt
+    after = configuration_difference(joints, q, q_next) / dt
+    c, f, dL = centroidal_rate(
+        joints,
+        axes,
+        placements,
+        inertias,
+        rotational,
+        q,
+        0.5 * (before + after),
+        (after - before) / dt,
+    )
+    mass = 0.0
+    for j in range(1, len(joints)):
+        mass += inertias[j, 0]
     fz = f[2] + mass * GRAVITY
-    return np.array([c[0] - (c[2] * f[0] + dL[1]) / fz, c[1] - (c[2] * f[1] - dL[0]) / fz])
+    p = np.array([c[0] - (c[2] * f[0] + dL[1]) / fz, c[1] - (c[2] * f[1] - dL[0]) / fz])
+    return p, f / mass
 
 
 def support_polygon(corners: FloatArray) -> FloatArray:

@@ -29,10 +29,10 @@ def other(foot: FootName) -> FootName:
 
 
 def step_count(config: WalkConfig) -> int:
-    """Number of steps (swings): M + 1, or 0 for a walk of no distance."""
-    if config.distance == 0.0:
-        return 0
-    return math.ceil(abs(config.distance) / config.step_length - 1e-9) + 1
+    """Number of steps (swings): M + 1, or 0 for a walk shorter than a nanometre's share of
+    a step (M = 0: nothing to walk)."""
+    M = math.ceil(abs(config.distance) / config.step_length - 1e-9)
+    return M + 1 if M > 0 else 0
 
 
 def walk_duration(config: WalkConfig) -> float:
