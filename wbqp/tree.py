@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from wbqp.kernels.linalg import mm, mv
 from wbqp.kernels.so3 import log3, quat_to_rotation
 from wbqp.robot import REVOLUTE_JOINTS
 from wbqp.types import FloatArray, IntArray
@@ -319,8 +320,8 @@ def configuration_difference(joints: np.ndarray, q0: np.ndarray, q1: np.ndarray)
     iq, iv = joints[1, 1], joints[1, 2]
     R0 = quat_to_rotation(q0[iq + 3], q0[iq + 4], q0[iq + 5], q0[iq + 6])
     R1 = quat_to_rotation(q1[iq + 3], q1[iq + 4], q1[iq + 5], q1[iq + 6])
-    R = R0.T @ R1
-    p = R0.T @ (q1[iq : iq + 3] - q0[iq : iq + 3])
+    R = mm(R0.T, R1)
+    p = mv(R0.T, q1[iq : iq + 3] - q0[iq : iq + 3])
     w = log3(R)
     theta2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
     theta = np.sqrt(theta2)
@@ -340,10 +341,20 @@ def configuration_difference(joints: np.ndarray, q0: np.ndarray, q1: np.ndarray)
 
 
 @njit(cache=True)
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+def _cross_add(
+    out: np.ndarray, i: int, a: np.ndarray, k: int, b: np.ndarray, m: int, s: float
+) -> None:
+    """out[i] += s (a[k] x b[m]) for rows of (n, 3) arrays, without temporaries."""
+    out[i, 0] += s * (a[k, 1] * b[m, 2] - a[k, 2] * b[m, 1])
+    out[i, 1] += s * (a[k, 2] * b[m, 0] - a[k, 0] * b[m, 2])
+    out[i, 2] += s * (a[k, 0] * b[m, 1] - a[k, 1] * b[m, 0])
+
+
+@njit(cache=True)
+def _rotate_add(out: np.ndarray, i: int, R: np.ndarray, j: int, x: np.ndarray, m: int) -> None:
+    """out[i] += R[j] x[m] (3 x 3 by a row of x)."""
+    for r in range(3):
+        out[i, r] += R[j, r, 0] * x[m, 0] + R[j, r, 1] * x[m, 1] + R[j, r, 2] * x[m, 2]
 
 
 @njit(cache=True)
@@ -367,44 +378,86 @@ def centroidal_rate(
         a_O,j = a_O,p + (p_j x a_j) qdd_j + (w_j x (p_j x a_j) + v_O,j x a_j) qd_j,
 
     then the CoM acceleration c''_j = a_O + w' x c_j + w x (v_O + w x c_j) and
-    L' = sum (c_j - c) x m_j c''_j + I_j w'_j + w_j x I_j w_j (I_j about c_j, world)."""
+    L' = sum (c_j - c) x m_j c''_j + I_j w'_j + w_j x I_j w_j (I_j about c_j, world).
+    Written without temporaries: small allocations cost more than this arithmetic."""
     nj = len(joints)
     oR, op, oa = np.zeros((nj, 3, 3)), np.zeros((nj, 3)), np.zeros((nj, 3))
     forward_kinematics(joints, axes, placements, q, oR, op, oa)
-    w, wd = np.zeros((nj, 3)), np.zeros((nj, 3))
-    vO, aO = np.zeros((nj, 3)), np.zeros((nj, 3))
+    w, wd, vO, aO = np.zeros((nj, 3)), np.zeros((nj, 3)), np.zeros((nj, 3)), np.zeros((nj, 3))
+    s_lin, c, cdot, cdd = np.zeros((nj, 3)), np.zeros((nj, 3)), np.zeros((nj, 3)), np.zeros((nj, 3))
     iv = joints[1, 2]
-    R, r = oR[1], op[1]
-    w[1] = R @ v[iv + 3 : iv + 6]
-    wd[1] = R @ a[iv + 3 : iv + 6]
-    vO[1] = R @ v[iv : iv + 3] + _cross(r, w[1])
-    aO[1] = R @ a[iv : iv + 3] + _cross(r, wd[1])
+    base = np.zeros((4, 3))  # v_b, w_b, a_b, w'_b (body frame)
+    for i in range(3):
+        base[0, i], base[1, i] = v[iv + i], v[iv + 3 + i]
+        base[2, i], base[3, i] = a[iv + i], a[iv + 3 + i]
+    tmp = np.zeros((4, 3))  # R v_b, R w_b, R a_b, R w'_b
+    for r in range(4):
+        _rotate_add(tmp, r, oR, 1, base, r)
+    for i in range(3):
+        w[1, i], wd[1, i] = tmp[1, i], tmp[3, i]
+        vO[1, i], aO[1, i] = tmp[0, i], tmp[2, i]
+    _cross_add(vO, 1, op, 1, w, 1, 1.0)  # + r x w
+    _cross_add(aO, 1, op, 1, wd, 1, 1.0)  # + r x w'
     for j in range(2, nj):
         parent, col = joints[j, 0], joints[j, 2]
         qd, qdd = v[col], a[col]
-        axis = oa[j]
-        s_lin = _cross(op[j], axis)
-        w[j] = w[parent] + axis * qd
-        vO[j] = vO[parent] + s_lin * qd
-        wd[j] = wd[parent] + axis * qdd + _cross(w[j], axis) * qd
-        aO[j] = aO[parent] + s_lin * qdd + (_cross(w[j], s_lin) + _cross(vO[j], axis)) * qd
+        _cross_add(s_lin, j, op, j, oa, j, 1.0)  # p_j x a_j
+        for i in range(3):
+            w[j, i] = w[parent, i] + oa[j, i] * qd
+            vO[j, i] = vO[parent, i] + s_lin[j, i] * qd
+            wd[j, i] = wd[parent, i] + oa[j, i] * qdd
+            aO[j, i] = aO[parent, i] + s_lin[j, i] * qdd
+        _cross_add(wd, j, w, j, oa, j, qd)
+        _cross_add(aO, j, w, j, s_lin, j, qd)
+        _cross_add(aO, j, vO, j, oa, j, qd)
     mass = 0.0
-    moment, f = np.zeros(3), np.zeros(3)
-    cs, accs = np.zeros((nj, 3)), np.zeros((nj, 3))
-    spin = np.zeros(3)
+    com, f, dL = np.zeros(3), np.zeros(3), np.zeros(3)
+    lever = inertias[:, 1:4]
+    Iw = np.zeros(3)
+    Iwd = np.zeros(3)
     for j in range(1, nj):
         m = inertias[j, 0]
-        c = op[j] + oR[j] @ inertias[j, 1:4]
-        cdot = vO[j] + _cross(w[j], c)
-        cdd = aO[j] + _cross(wd[j], c) + _cross(w[j], cdot)
-        cs[j], accs[j] = c, cdd
+        for i in range(3):
+            c[j, i] = op[j, i]
+        _rotate_add(c, j, oR, j, lever, j)  # c_j = p_j + R_j lever_j
+        for i in range(3):
+            cdot[j, i] = vO[j, i]
+            cdd[j, i] = aO[j, i]
+        _cross_add(cdot, j, w, j, c, j, 1.0)
+        _cross_add(cdd, j, wd, j, c, j, 1.0)
+        _cross_add(cdd, j, w, j, cdot, j, 1.0)
         mass += m
-        moment += m * c
-        f += m * cdd
-        inertia = oR[j] @ rotational[j] @ oR[j].T
-        spin += inertia @ wd[j] + _cross(w[j], inertia @ w[j])
-    com = moment / mass
-    L = spin.copy()
+        for i in range(3):
+            com[i] += m * c[j, i]
+            f[i] += m * cdd[j, i]
+        # I_j w and I_j w' with I_j = R_j I_body R_j^T: rotate to the body, apply, rotate back
+        for r in range(3):
+            bw, bwd = 0.0, 0.0
+            for k in range(3):
+                bw += oR[j, k, r] * w[j, k]
+                bwd += oR[j, k, r] * wd[j, k]
+            tmp[0, r], tmp[1, r] = bw, bwd
+        for r in range(3):
+            Iw[r], Iwd[r] = 0.0, 0.0
+        for r in range(3):
+            x, y = 0.0, 0.0
+            for k in range(3):
+                x += rotational[j, r, k] * tmp[0, k]
+                y += rotational[j, r, k] * tmp[1, k]
+            tmp[2, r], tmp[3, r] = x, y
+        for r in range(3):
+            for k in range(3):
+                Iw[r] += oR[j, r, k] * tmp[2, k]
+                Iwd[r] += oR[j, r, k] * tmp[3, k]
+        dL[0] += Iwd[0] + w[j, 1] * Iw[2] - w[j, 2] * Iw[1]
+        dL[1] += Iwd[1] + w[j, 2] * Iw[0] - w[j, 0] * Iw[2]
+        dL[2] += Iwd[2] + w[j, 0] * Iw[1] - w[j, 1] * Iw[0]
+    for i in range(3):
+        com[i] /= mass
     for j in range(1, nj):
-        L += inertias[j, 0] * _cross(cs[j] - com, accs[j])
-    return com, f, L
+        m = inertias[j, 0]
+        d0, d1, d2 = c[j, 0] - com[0], c[j, 1] - com[1], c[j, 2] - com[2]
+        dL[0] += m * (d1 * cdd[j, 2] - d2 * cdd[j, 1])
+        dL[1] += m * (d2 * cdd[j, 0] - d0 * cdd[j, 2])
+        dL[2] += m * (d0 * cdd[j, 1] - d1 * cdd[j, 0])
+    return com, f, dL
