@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import resource
 import time
 from typing import Any
@@ -119,6 +120,7 @@ RSS_KB = 4 << 20  # 4 GiB of peak memory for the whole test process
 @settings(
     max_examples=60,
     deadline=None,
+    derandomize=bool(os.environ.get("CI")),  # CI: the same 60 files each run; locally, new ones
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(data=contents)
