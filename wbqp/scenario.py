@@ -21,6 +21,7 @@ from functools import cache
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 from numba.experimental import structref
 
 from wbqp.kernels.record import Record
@@ -180,6 +181,39 @@ class References:
         self.foot_index = others[0] if others else -1
 
 
+@njit(cache=True)
+def move_linear(
+    s: float,
+    ds: float,
+    dds: float,
+    com0: np.ndarray,
+    goal: np.ndarray,
+    com: np.ndarray,
+    com_v: np.ndarray,
+    com_a: np.ndarray,
+    zmp: np.ndarray,
+    index: np.ndarray,
+    begins: np.ndarray,
+    offsets: np.ndarray,
+    ref_pos: np.ndarray,
+    ref_twist: np.ndarray,
+) -> None:
+    """A motion phase's linear references at the profile's s, s', s'' (the same arithmetic
+    as `MotionPlan.at`): c_d, c_d', c_d'', p_d (Eq. 26), and each target's position and
+    linear rate, in place."""
+    for i in range(3):
+        delta = goal[i] - com0[i]
+        com[i] = com0[i] + s * delta
+        com_v[i] = ds * delta
+        com_a[i] = dds * delta
+    for i in range(2):
+        zmp[i] = com[i] - com_a[i] * com[2] / GRAVITY
+    for t in range(len(index)):
+        for k in range(3):
+            ref_pos[index[t], k] = begins[t, k] + s * offsets[t, k]
+            ref_twist[index[t], k] = ds * offsets[t, k]
+
+
 def phase_duration(phase: MotionPhase | WalkPhase) -> float:
     return phase.duration if isinstance(phase, MotionPhase) else walk_duration(phase.walk)
 
@@ -222,23 +256,25 @@ class MotionPlan:
             if foot not in self.targeted
         }
         self.support = phase.support_feet()
+        self._index = np.array([i for _, i, _, _, _ in self.targets], dtype=np.int64)
+        self._begins = np.array([b.translation for _, _, b, _, _ in self.targets]).reshape(-1, 3)
+        self._offsets = np.array([o for _, _, _, o, _ in self.targets]).reshape(-1, 3)
+        self._turning = bool(self.body_rotvec.any())
 
     def advance(self, refs: References, t: float, duration: float, dt: float) -> None:
         """`refs` (this phase's, from `at`) moved on to t [s]: what changes within a phase
         (the CoM, the body, the targets), the same values `at` gives, in place."""
         s, _, dds = min_jerk(t / duration, duration)
         ds = (min_jerk((t + dt) / duration, duration)[0] - s) / dt  # secant rate
-        delta = self.com_goal - self.com
-        refs.com[:] = self.com + s * delta
-        refs.com_velocity[:] = ds * delta
-        refs.com_acceleration[:] = dds * delta
-        refs.zmp[:] = refs.com[:2] - refs.com_acceleration[:2] * refs.com[2] / GRAVITY
-        if self.body_rotvec.any():
+        move_linear(
+            s, ds, dds, self.com, self.com_goal, refs.com, refs.com_velocity,
+            refs.com_acceleration, refs.zmp, self._index, self._begins, self._offsets,
+            refs.ref_pos, refs.ref_twist,
+        )  # fmt: skip
+        if self._turning:
             refs.body_rotation[:] = pin.exp3(s * self.body_rotvec) @ self.body
-        refs.body_angular_velocity[:] = ds * self.body_rotvec
-        for limb, i, begin, offset, rotvec in self.targets:
-            refs.ref_pos[i] = begin.translation + s * offset
-            refs.ref_twist[i, :3] = ds * offset
+            refs.body_angular_velocity[:] = ds * self.body_rotvec
+        for limb, i, begin, _, rotvec in self.targets:
             if rotvec is not None:
                 refs.ref_rot[i] = pin.exp3(s * rotvec) @ begin.rotation
                 refs.ref_twist[i, 3:] = ds * rotvec
