@@ -335,6 +335,22 @@ class WalkPhasePlan:
         self.body = kin.R_o.copy()
         self.com_goal, _, _ = self.plan.lipm.com_at(self.plan.duration)
 
+    def advance(self, refs: References, t: float, dt: float, held: dict[LimbName, pin.SE3]) -> None:
+        """`refs` (from `at`, in the same segment) moved on to t [s] in place: the CoM, the
+        ZMP and the swing foot; supports and roles do not change within a segment."""
+        step = self.plan.at(t, dt, held)
+        refs.com[:] = step.com
+        refs.com_velocity[:] = step.com_velocity
+        refs.com_acceleration[:] = step.com_acceleration
+        refs.zmp[:] = step.zmp
+        if step.swing is not None and step.swing_placement is not None:
+            assert step.swing_twist is not None
+            i = LIMBS.index(step.swing)
+            refs.ref_pos[i] = step.swing_placement.translation
+            refs.ref_rot[i] = step.swing_placement.rotation
+            refs.ref_twist[i] = step.swing_twist
+            refs.poses[step.swing] = PoseReference(step.swing_placement, step.swing_twist)
+
     def at(self, index: int, t: float, dt: float, held: dict[LimbName, pin.SE3]) -> References:
         step = self.plan.at(t, dt, held)
         poses: dict[LimbName, PoseReference] = {}
@@ -381,7 +397,8 @@ class Scenario:
         self.last_held: dict[LimbName, pin.SE3] = {}  # each foot's last support placement
         self.walks: list[WalkPlan] = []
         self.packer = Packer()
-        self._refs: References | None = None  # a motion phase's, moved on tick by tick
+        self._refs: References | None = None  # a phase's (a walk segment's), moved on in place
+        self._segment = -1  # the walk segment of _refs
 
     def phase_at(self, tick: int) -> int:
         """Index of the phase running at `tick` (the last phase holds at the final tick)."""
@@ -412,11 +429,17 @@ class Scenario:
             refs = plan.at(index, t, duration, self.dt, self.task.base_limb)
         else:
             assert plan is not None
+            segment = plan.plan.segment_index(t)
+            if self._refs is not None and self._refs.phase == index and segment == self._segment:
+                plan.advance(self._refs, t, self.dt, self.last_held)
+                self.packer.pack_moving(self._refs)
+                return self._refs
+            self._segment = segment
             refs = plan.at(index, t, self.dt, self.last_held)
         self._hold_supports(refs, kin)
         refs.fill_arrays(self.task.controller.task_gain, self.dt)
         self.packer.pack(refs)
-        self._refs = refs if isinstance(plan, MotionPlan) else None
+        self._refs = refs
         return refs
 
     def _hold_supports(self, refs: References, kin: Kinematics) -> None:

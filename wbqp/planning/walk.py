@@ -108,6 +108,10 @@ class WalkPlan:
             np.searchsorted(starts, np.arange(ticks) * dt, side="right") - 1, 0, len(starts) - 1
         )
 
+    def segment_index(self, t: float) -> int:
+        """The index of the segment running at t [s] (the last one after the end)."""
+        return segment_at(self.segments, t)
+
     def at(self, t: float, dt: float, lift_off: dict[LimbName, pin.SE3]) -> WalkStep:
         """References at t [s] from the walk's start, with velocities as secants over the next
         dt [s]; `lift_off` holds where each foot was last held, the start of its swing."""
