@@ -275,12 +275,13 @@ class MotionPlan:
             refs.body_rotation[:] = pin.exp3(s * self.body_rotvec) @ self.body
             refs.body_angular_velocity[:] = ds * self.body_rotvec
         for limb, i, begin, _, rotvec in self.targets:
+            pose = refs.poses[limb]  # this phase's own objects, updated in place
             if rotvec is not None:
                 refs.ref_rot[i] = pin.exp3(s * rotvec) @ begin.rotation
                 refs.ref_twist[i, 3:] = ds * rotvec
-            refs.poses[limb] = PoseReference(
-                pin.SE3(refs.ref_rot[i], refs.ref_pos[i]), refs.ref_twist[i].copy()
-            )
+                pose.placement.rotation = refs.ref_rot[i]
+            pose.placement.translation = refs.ref_pos[i]
+            pose.twist[:] = refs.ref_twist[i]
 
     def at(
         self, index: int, t: float, duration: float, dt: float, base_limb: LimbName
