@@ -26,7 +26,6 @@ from wbqp.run import run_task
 from wbqp.signals import Interrupted, install, interrupted_in, restore
 
 out = Console()
-err = Console(stderr=True)
 
 
 class RunStoppedError(WbqpError):
@@ -64,7 +63,7 @@ def console_off_stdout(json_path: Path | None) -> Iterator[None]:
     saved = out._file  # None: whatever sys.stdout is at each print
     out.file = sys.stderr
     try:
-        with stdout_to_stderr(True):
+        with stdout_to_stderr():
             yield
     finally:
         out._file = saved

@@ -124,12 +124,9 @@ def write_json(path: Path | None, data: Any) -> None:
 
 
 @contextlib.contextmanager
-def stdout_to_stderr(enabled: bool) -> Iterator[None]:
+def stdout_to_stderr() -> Iterator[None]:
     """Send what is printed to standard output to standard error (for `--json -`): Python's
     prints and those of child processes started meanwhile (meshcat's server)."""
-    if not enabled:
-        yield
-        return
     sys.stdout.flush()
     saved = os.dup(1)
     os.dup2(2, 1)
