@@ -12,7 +12,7 @@ import pytest
 
 from wbqp.cli import main
 from wbqp.planning.footsteps import plan_steps, step_count, walk_duration
-from wbqp.planning.walk import WalkPlan, sole_centre, swing_pose
+from wbqp.planning.walk import WalkPlan, sole_centre, swing_path
 from wbqp.robot import Robot
 from wbqp.taskfile import WalkConfig
 from wbqp.types import FEET
@@ -90,16 +90,19 @@ def test_swing_foot_apex_and_soft_touch_down() -> None:
     start = pin.SE3(np.eye(3), np.array([0.0, 0.1, 0.0]))
     end = pin.SE3(pin.exp3(np.array([0, 0, 0.2])), np.array([0.3, 0.1, 0.0]))
     T, h = 0.7, 0.04
-    zs = [swing_pose(start, end, tau, T, h).translation[2] for tau in np.linspace(0, T, 701)]
+    zs = swing_path(start, end, np.linspace(0, T, 701), T, h)[0][:, 2]
     assert min(zs) >= 0.0 and max(zs) == pytest.approx(h, abs=1e-6)
     eps = 1e-4  # one-sided differences into the swing at lift-off and touch-down
     for tau, sign in ((0.0, 1.0), (T, -1.0)):
-        p0, p1, p2 = (
-            swing_pose(start, end, tau + sign * k * eps, T, h).translation for k in (0, 1, 2)
-        )
+        p0, p1, p2 = swing_path(start, end, tau + sign * eps * np.arange(3), T, h)[0]
         assert np.linalg.norm(p1 - p0) / eps < 1e-3  # zero velocity
         assert np.linalg.norm(p2 - 2 * p1 + p0) / eps**2 < 0.5  # zero acceleration
-    assert np.allclose(swing_pose(start, end, T, T, h).homogeneous, end.homogeneous)
+    positions, rotations, _ = swing_path(start, end, np.array([T / 3, T]), T, h)
+    assert np.allclose(positions[1], end.translation) and np.allclose(rotations[1], end.rotation)
+    s = 1 / 3  # along the geodesic: pinocchio's exp3 of the minimum-jerk share of log3
+    m = s**3 * (10 - 15 * s + 6 * s * s)
+    R = pin.exp3(m * pin.log3(end.rotation @ start.rotation.T)) @ start.rotation
+    assert np.allclose(rotations[0], R, atol=1e-14)
 
 
 def walk_yaml(distance: float, step: float, height: float, ss: float, ds: float) -> str:

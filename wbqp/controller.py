@@ -22,6 +22,7 @@ records as `tick_time`.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -250,7 +251,8 @@ class Controller:
     def _measure(self, q: FloatArray) -> FloatArray:
         """Check q and keep it in the history (what reading a sensor costs, untimed)."""
         q = self._check(q, "q", self.robot.model.nq)
-        norm2 = q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6]
+        quaternion = q[3:7]
+        norm2 = quaternion @ quaternion
         if abs(norm2 - 1.0) > 2e-6:
             found = f"a base quaternion of norm {np.sqrt(norm2):.6g}"
             raise ArgumentError("q", found, "a unit quaternion")
@@ -272,7 +274,7 @@ class Controller:
         a = x if isinstance(x, np.ndarray) and x.dtype == np.float64 else np.asarray(x, float)
         if a.shape != (n,):
             raise ArgumentError(name, f"an array of shape {a.shape}", f"shape ({n},)")
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(a @ a) and not np.all(np.isfinite(a)):  # a @ a: the fast test
             bad = int(np.flatnonzero(~np.isfinite(a))[0])
             raise ArgumentError(name, f"{a[bad]} at index {bad}", "finite values")
         return a

@@ -27,7 +27,7 @@ from numba.experimental import structref
 from wbqp.kernels.record import Record
 from wbqp.kinematics import Kinematics
 from wbqp.planning.footsteps import walk_duration
-from wbqp.planning.walk import WalkPlan
+from wbqp.planning.walk import SwingTable, WalkPlan
 from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS, default_priorities, role_codes
 from wbqp.taskfile import MotionPhase, TaskFile, WalkPhase
@@ -36,13 +36,17 @@ from wbqp.types import FEET, HANDS, LIMBS, FloatArray, IntArray, LimbName
 GRAVITY = 9.81  # [m/s^2]
 
 
-def min_jerk(tau: float, duration: float) -> tuple[float, float, float]:
-    """s, s', s'' of the quintic 10 t^3 - 15 t^4 + 6 t^5 at tau in [0, 1] (time derivatives)."""
-    tau = min(max(tau, 0.0), 1.0)
-    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
-    ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / duration
-    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / duration**2
-    return s, ds, dds
+def min_jerk(t: float, duration: float, dt: float) -> tuple[float, float, float]:
+    """The quintic s = 10 x^3 - 15 x^4 + 6 x^5, x = t / duration clipped to [0, 1]: s at t,
+    its secant rate (s(t + dt) - s(t)) / dt [1/s] and s'' at t [1/s^2]."""
+
+    def s_at(t: float) -> float:
+        x = min(max(t / duration, 0.0), 1.0)
+        return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+
+    x = min(max(t / duration, 0.0), 1.0)
+    s = s_at(t)
+    return s, (s_at(t + dt) - s) / dt, 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / duration**2
 
 
 @dataclass
@@ -94,7 +98,9 @@ class Packer:
         self.packed = PackedReferences(*self._buffers.values())  # type: ignore[no-untyped-call]
 
     def pack(self, refs: References) -> None:
-        """Copy the tick's arrays into the buffers; refs.packed is then the record."""
+        """Copy the tick's arrays into the buffers and make them refs' own: refs.packed is
+        then the record, and what `MotionPlan.advance` or `WalkPhasePlan.advance` writes in
+        refs' arrays is written in it."""
         buffers = self._buffers
         buffers["indices"][:] = refs.base_index, refs.foot_index
         buffers["body_gain"][0] = refs.body_gain
@@ -102,18 +108,8 @@ class Packer:
         for name in PACKED:
             if name not in ("indices", "body_gain", "roles"):
                 buffers[name][:] = getattr(refs, name)
+                setattr(refs, name, buffers[name])
         refs.packed = self.packed
-
-    def pack_moving(self, refs: References) -> None:
-        """Copy what changes within a motion phase (`MotionPlan.advance`)."""
-        for name in MOVING:
-            self._buffers[name][:] = getattr(refs, name)
-
-
-MOVING = (  # the packed arrays a motion phase changes from tick to tick
-    *("ref_pos", "ref_rot", "ref_twist", "body_rotation", "body_angular_velocity"),
-    *("com", "com_velocity", "zmp"),
-)
 
 
 _IDENTITIES = np.tile(np.eye(3), (4, 1, 1))
@@ -264,8 +260,7 @@ class MotionPlan:
     def advance(self, refs: References, t: float, duration: float, dt: float) -> None:
         """`refs` (this phase's, from `at`) moved on to t [s]: what changes within a phase
         (the CoM, the body, the targets), the same values `at` gives, in place."""
-        s, _, dds = min_jerk(t / duration, duration)
-        ds = (min_jerk((t + dt) / duration, duration)[0] - s) / dt  # secant rate
+        s, ds, dds = min_jerk(t, duration, dt)
         move_linear(
             s, ds, dds, self.com, self.com_goal, refs.com, refs.com_velocity,
             refs.com_acceleration, refs.zmp, self._index, self._begins, self._offsets,
@@ -286,8 +281,7 @@ class MotionPlan:
     def at(
         self, index: int, t: float, duration: float, dt: float, base_limb: LimbName
     ) -> References:
-        s, _, dds = min_jerk(t / duration, duration)
-        ds = (min_jerk((t + dt) / duration, duration)[0] - s) / dt  # secant rate
+        s, ds, dds = min_jerk(t, duration, dt)
         delta = self.com_goal - self.com
         com, com_v, com_a = self.com + s * delta, ds * delta, dds * delta
         poses: dict[LimbName, PoseReference] = {}
@@ -335,42 +329,50 @@ class WalkPhasePlan:
         self.plan.tabulate(dt)
         self.body = kin.R_o.copy()
         self.com_goal, _, _ = self.plan.lipm.com_at(self.plan.duration)
+        self._swing: SwingTable | None = None  # the swing foot of the segment `at` began
+        self._swing_index = -1
 
-    def advance(self, refs: References, t: float, dt: float, held: dict[LimbName, pin.SE3]) -> None:
-        """`refs` (from `at`, in the same segment) moved on to t [s] in place: the CoM, the
-        ZMP and the swing foot; supports and roles do not change within a segment."""
-        step = self.plan.at(t, dt, held)
-        refs.com[:] = step.com
-        refs.com_velocity[:] = step.com_velocity
-        refs.com_acceleration[:] = step.com_acceleration
-        refs.zmp[:] = step.zmp
-        if step.swing is not None and step.swing_placement is not None:
-            assert step.swing_twist is not None
-            i = LIMBS.index(step.swing)
-            refs.ref_pos[i] = step.swing_placement.translation
-            refs.ref_rot[i] = step.swing_placement.rotation
-            refs.ref_twist[i] = step.swing_twist
-            refs.poses[step.swing] = PoseReference(step.swing_placement, step.swing_twist)
+    def advance(self, refs: References, k: int) -> None:
+        """`refs` (from `at`, in the same segment) moved on to the walk's tick k in place: the
+        CoM, the ZMP and the swing foot; supports and roles do not change within a segment."""
+        plan = self.plan
+        refs.com[:] = plan.com[k]
+        refs.com_velocity[:] = plan.com_velocity[k]
+        refs.com_acceleration[:] = plan.com_acceleration[k]
+        refs.zmp[:] = plan.zmp[k]
+        swing = self._swing
+        if swing is not None:
+            i, row, pose = self._swing_index, k - swing.first, refs.poses[LIMBS[self._swing_index]]
+            refs.ref_pos[i] = swing.positions[row]
+            refs.ref_rot[i] = swing.rotations[row]
+            refs.ref_twist[i] = swing.twists[row]
+            pose.placement.translation = refs.ref_pos[i]  # this segment's own object
+            pose.placement.rotation = refs.ref_rot[i]
+            pose.twist[:] = refs.ref_twist[i]
 
-    def at(self, index: int, t: float, dt: float, held: dict[LimbName, pin.SE3]) -> References:
-        step = self.plan.at(t, dt, held)
+    def at(self, index: int, k: int, held: dict[LimbName, pin.SE3]) -> References:
+        """The references at the walk's tick k, which starts a segment; `held` holds where
+        each foot was last held, the start of its swing."""
+        plan = self.plan
+        seg = plan.segments[int(plan.segment_of[k])]
         poses: dict[LimbName, PoseReference] = {}
         targeted: tuple[LimbName, ...] = ()
-        if (
-            step.swing is not None
-            and step.swing_placement is not None
-            and step.swing_twist is not None
-        ):
-            poses[step.swing] = PoseReference(step.swing_placement, step.swing_twist)
-            targeted = (step.swing,)
+        self._swing = None
+        if seg.swing is not None:
+            self._swing = swing = plan.swing_table(int(plan.segment_of[k]), held[seg.swing])
+            self._swing_index = LIMBS.index(seg.swing)
+            row = k - swing.first
+            placement = pin.SE3(swing.rotations[row], swing.positions[row])
+            poses[seg.swing] = PoseReference(placement, swing.twists[row].copy())
+            targeted = (seg.swing,)
         return References(
             phase=index,
-            support=step.support,
-            base_limb=step.base_limb,
-            com=step.com,
-            com_velocity=step.com_velocity,
-            com_acceleration=step.com_acceleration,
-            zmp=step.zmp,
+            support=seg.support,
+            base_limb=seg.stance,
+            com=plan.com[k].copy(),
+            com_velocity=plan.com_velocity[k].copy(),
+            com_acceleration=plan.com_acceleration[k].copy(),
+            zmp=plan.zmp[k].copy(),
             body_rotation=self.body,
             body_angular_velocity=np.zeros(3),
             poses=poses,
@@ -394,6 +396,7 @@ class Scenario:
         self.n_ticks = int(self.phase_starts[-1])
         self._plan: MotionPlan | WalkPhasePlan | None = None
         self._plan_index = -1
+        self._span = (0, 0)  # the ticks [begin, end) of phase _plan_index
         self.held: dict[LimbName, pin.SE3] = {}  # support feet: where their support began
         self.last_held: dict[LimbName, pin.SE3] = {}  # each foot's last support placement
         self.walks: list[WalkPlan] = []
@@ -403,9 +406,9 @@ class Scenario:
 
     def phase_at(self, tick: int) -> int:
         """Index of the phase running at `tick` (the last phase holds at the final tick)."""
-        i = self._plan_index
-        if i >= 0 and self.phase_starts[i] <= tick < self.phase_starts[i + 1]:
-            return i
+        begin, end = self._span
+        if begin <= tick < end:
+            return self._plan_index
         index = int(np.searchsorted(self.phase_starts, tick, side="right")) - 1
         return min(index, len(self.phases) - 1)
 
@@ -419,24 +422,24 @@ class Scenario:
                 self._plan = WalkPhasePlan(phase, self.robot, kin, self.task.base_limb, self.dt)
                 self.walks.append(self._plan.plan)
             self._plan_index = index
-        t = (tick - self.phase_starts[index]) * self.dt
+            self._span = int(self.phase_starts[index]), int(self.phase_starts[index + 1])
         plan = self._plan
         if isinstance(plan, MotionPlan):
+            t = (tick - self._span[0]) * self.dt
             duration = self.phase_ticks[index] * self.dt
             if self._refs is not None and self._refs.phase == index:
                 plan.advance(self._refs, t, duration, self.dt)
-                self.packer.pack_moving(self._refs)
                 return self._refs
             refs = plan.at(index, t, duration, self.dt, self.task.base_limb)
         else:
             assert plan is not None
-            segment = plan.plan.segment_index(t)
+            k = tick - self._span[0]
+            segment = int(plan.plan.segment_of[k])
             if self._refs is not None and self._refs.phase == index and segment == self._segment:
-                plan.advance(self._refs, t, self.dt, self.last_held)
-                self.packer.pack_moving(self._refs)
+                plan.advance(self._refs, k)
                 return self._refs
             self._segment = segment
-            refs = plan.at(index, t, self.dt, self.last_held)
+            refs = plan.at(index, k, self.last_held)
         self._hold_supports(refs, kin)
         refs.fill_arrays(self.task.controller.task_gain, self.dt)
         self.packer.pack(refs)

@@ -9,16 +9,16 @@ orientation is held.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
-from wbqp.planning.footsteps import Segment, plan_steps
+from wbqp.planning.footsteps import plan_steps
 from wbqp.planning.lipm import LipmPlan, min_jerk_poly, plan_com
 from wbqp.robot import Robot
 from wbqp.taskfile import WalkConfig
-from wbqp.types import FloatArray, FootName, LimbName
+from wbqp.types import FloatArray, FootName
 
 
 def sole_centre(robot: Robot, foot: FootName, placement: pin.SE3) -> FloatArray:
@@ -27,19 +27,14 @@ def sole_centre(robot: Robot, foot: FootName, placement: pin.SE3) -> FloatArray:
     return np.asarray(placement.act(local))
 
 
-@dataclass
-class WalkStep:
-    """What the walk asks for at one instant (the Scenario adds the held poses)."""
+class SwingTable(NamedTuple):
+    """A swing foot's references at the ticks of its segment, rows from tick `first` of the
+    walk's grid: placements and secant twists [v; w] over the next tick (world frame)."""
 
-    support: tuple[FootName, ...]
-    base_limb: FootName
-    com: FloatArray
-    com_velocity: FloatArray
-    com_acceleration: FloatArray
-    zmp: FloatArray
-    swing: FootName | None
-    swing_placement: pin.SE3 | None
-    swing_twist: FloatArray | None
+    first: int
+    positions: FloatArray  # (n, 3) [m]
+    rotations: FloatArray  # (n, 3, 3)
+    twists: FloatArray  # (n, 6) [m/s, rad/s]
 
 
 class WalkPlan:
@@ -80,7 +75,6 @@ class WalkPlan:
         ]
         self.lipm: LipmPlan = plan_com(zmp, np.array(durations), com, float(com[2]))
         self.duration = float(sum(durations))
-        self._grid: tuple[float, FloatArray, FloatArray, FloatArray] | None = None
 
     def _prints_at(self, j: int, feet: dict[FootName, pin.SE3]) -> dict[FootName, pin.SE3]:
         """Footprints after segment j."""
@@ -99,69 +93,58 @@ class WalkPlan:
         ]
 
     def tabulate(self, dt: float) -> None:
-        """The CoM and ZMP references of every tick of period dt [s], once: `at` then reads
-        them for times on that grid instead of evaluating the plan (about 100 us a tick)."""
+        """The CoM and ZMP references of every tick of period dt [s], once, for `com_rows` and
+        `swing_table` (evaluating the plan tick by tick costs about 100 us a tick)."""
         ticks = int(np.ceil(self.duration / dt)) + 2
-        self._grid = (dt, *self.lipm.tabulate(np.arange(ticks) * dt))
+        c, a, p = self.lipm.tabulate(np.arange(ticks) * dt)
+        v = np.zeros_like(c)
+        v[:-1] = (c[1:] - c[:-1]) / dt  # secants over the next tick
+        self.dt, self.com, self.com_velocity, self.com_acceleration, self.zmp = dt, c, v, a, p
         starts = np.array([seg.t0 for seg in self.segments])
-        self._segments = np.clip(
+        self.segment_of = np.clip(
             np.searchsorted(starts, np.arange(ticks) * dt, side="right") - 1, 0, len(starts) - 1
         )
+        self.n_ticks = ticks - 1  # the last row is only the last secant's end
 
-    def segment_index(self, t: float) -> int:
-        """The index of the segment running at t [s] (the last one after the end)."""
-        return segment_at(self.segments, t)
-
-    def at(self, t: float, dt: float, lift_off: dict[LimbName, pin.SE3]) -> WalkStep:
-        """References at t [s] from the walk's start, with velocities as secants over the next
-        dt [s]; `lift_off` holds where each foot was last held, the start of its swing."""
-        k = round(t / dt)
-        grid = self._grid
-        if grid is not None and grid[0] == dt and abs(k * dt - t) < 1e-12 and k + 1 < len(grid[1]):
-            c, a, p = grid[1][k], grid[2][k], grid[3][k]
-            v = (grid[1][k + 1] - c) / dt
-            seg: Segment = self.segments[int(self._segments[k])]
-        else:
-            lipm = self.lipm
-            c, _, a = lipm.com_at(t)
-            v = (lipm.com_at(t + dt)[0] - c) / dt
-            p = lipm.zmp_at(t)
-            seg = self.segments[segment_at(self.segments, t)]
-        swing_placement, swing_twist = None, None
-        if seg.swing is not None and seg.end is not None:
-            start, tau = lift_off[seg.swing], t - seg.t0
-            swing_placement = swing_pose(start, seg.end, tau, seg.duration, self.config.step_height)
-            ahead = swing_pose(start, seg.end, tau + dt, seg.duration, self.config.step_height)
-            swing_twist = np.concatenate(
-                [
-                    (ahead.translation - swing_placement.translation) / dt,
-                    pin.log3(ahead.rotation @ swing_placement.rotation.T) / dt,
-                ]
-            )
-        return WalkStep(
-            seg.support,
-            seg.stance,
-            c,
-            v,
-            a,
-            p,
-            seg.swing,
-            swing_placement,
-            swing_twist,
+    def swing_table(self, j: int, lift_off: pin.SE3) -> SwingTable:
+        """The swing foot of segment j (which has one) from where it lifted off, at every
+        tick of the segment on the `tabulate` grid."""
+        seg = self.segments[j]
+        assert seg.end is not None
+        ticks = np.flatnonzero(self.segment_of[: self.n_ticks] == j)
+        taus = np.append(ticks, ticks[-1] + 1) * self.dt - seg.t0
+        positions, rotations, m = swing_path(
+            lift_off, seg.end, taus, seg.duration, self.config.step_height
         )
+        twists = np.zeros((len(ticks), 6))
+        twists[:, :3] = (positions[1:] - positions[:-1]) / self.dt
+        rotvec = pin.log3(seg.end.rotation @ lift_off.rotation.T)
+        twists[:, 3:] = np.outer(m[1:] - m[:-1], rotvec) / self.dt  # one axis: exact log3
+        return SwingTable(int(ticks[0]), positions[:-1], rotations[:-1], twists)
 
 
-def segment_at(segments: list[Segment], t: float) -> int:
-    """Index of the segment running at t [s] (the last one after the end)."""
-    starts = np.array([seg.t0 for seg in segments])
-    return min(max(int(np.searchsorted(starts, t, side="right")) - 1, 0), len(segments) - 1)
-
-
-def swing_pose(start: pin.SE3, end: pin.SE3, tau: float, duration: float, height: float) -> pin.SE3:
-    """Placement of a swing foot at tau [s] into its swing (module docstring)."""
-    s = min(max(tau / duration, 0.0), 1.0)
+def swing_path(
+    start: pin.SE3, end: pin.SE3, taus: FloatArray, duration: float, height: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Positions (n, 3) and rotations (n, 3, 3) of a swing foot at each tau [s] into its
+    swing (module docstring), and the minimum-jerk progress m (n,) along the geodesic."""
+    s = np.clip(np.asarray(taus, dtype=float) / duration, 0.0, 1.0)
     m = s**3 * (10 - 15 * s + 6 * s * s)
-    position = start.translation + m * (end.translation - start.translation)
-    position[2] += height * 64 * s**3 * (1 - s) ** 3
-    rotation = pin.exp3(m * pin.log3(end.rotation @ start.rotation.T)) @ start.rotation
-    return pin.SE3(rotation, position)
+    positions = start.translation + np.outer(m, end.translation - start.translation)
+    positions[:, 2] += height * 64 * s**3 * (1 - s) ** 3
+    rotvec = pin.log3(end.rotation @ start.rotation.T)
+    return positions, rotations_along(rotvec, m) @ start.rotation, m
+
+
+def rotations_along(rotvec: FloatArray, m: FloatArray) -> FloatArray:
+    """exp3(m rotvec) for each m (n, 3, 3), by Rodrigues' formula."""
+    theta = float(np.linalg.norm(rotvec))
+    n = len(m)
+    out = np.tile(np.eye(3), (n, 1, 1))
+    if theta == 0.0:
+        return out
+    k = pin.skew(rotvec / theta)
+    angles = m * theta
+    return np.asarray(
+        out + np.sin(angles)[:, None, None] * k + (1 - np.cos(angles))[:, None, None] * (k @ k)
+    )
