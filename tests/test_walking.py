@@ -12,7 +12,7 @@ import pytest
 
 from wbqp.cli import main
 from wbqp.planning.footsteps import plan_steps, step_count, walk_duration
-from wbqp.planning.walk import WalkPlan, sole_centre, swing_path
+from wbqp.planning.walk import VERTICAL_SHARE, WalkPlan, sole_centre, swing_path
 from wbqp.robot import Robot
 from wbqp.taskfile import WalkConfig
 from wbqp.types import FEET
@@ -99,10 +99,27 @@ def test_swing_foot_apex_and_soft_touch_down() -> None:
         assert np.linalg.norm(p2 - 2 * p1 + p0) / eps**2 < 0.5  # zero acceleration
     positions, rotations, _ = swing_path(start, end, np.array([T / 3, T]), T, h)
     assert np.allclose(positions[1], end.translation) and np.allclose(rotations[1], end.rotation)
-    s = 1 / 3  # along the geodesic: pinocchio's exp3 of the minimum-jerk share of log3
-    m = s**3 * (10 - 15 * s + 6 * s * s)
+    x = (1 / 3 - VERTICAL_SHARE) / (1 - 2 * VERTICAL_SHARE)  # along the geodesic: pinocchio's
+    m = x**3 * (10 - 15 * x + 6 * x * x)  # exp3 of the minimum-jerk share of log3
     R = pin.exp3(m * pin.log3(end.rotation @ start.rotation.T)) @ start.rotation
     assert np.allclose(rotations[0], R, atol=1e-14)
+
+
+def test_swing_foot_lifts_off_and_lands_vertically() -> None:
+    """For the first and last VERTICAL_SHARE of a swing the foot moves only up or down; it
+    moves horizontally only once above the floor."""
+    start = pin.SE3(np.eye(3), np.array([0.0, 0.1, 0.0]))
+    end = pin.SE3(pin.exp3(np.array([0, 0, 0.2])), np.array([0.3, 0.12, 0.0]))
+    T, h = 0.6, 0.03
+    taus = np.linspace(0.0, T, 601)
+    positions, rotations, _ = swing_path(start, end, taus, T, h)
+    ends = (taus <= VERTICAL_SHARE * T) | (taus >= (1 - VERTICAL_SHARE) * T)
+    lift = ends & (taus < T / 2)
+    assert np.allclose(positions[lift, :2], start.translation[:2], atol=1e-15)
+    assert np.allclose(positions[ends & ~lift, :2], end.translation[:2], atol=1e-15)
+    assert np.allclose(rotations[lift], start.rotation, atol=1e-15)
+    moving = np.linalg.norm(np.diff(positions[:, :2], axis=0), axis=1) > 0
+    assert np.min(positions[1:][moving, 2]) > 0.2 * h
 
 
 def walk_yaml(distance: float, step: float, height: float, ss: float, ds: float) -> str:

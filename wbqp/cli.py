@@ -21,9 +21,17 @@ from wbqp.control.stability import GainReport
 from wbqp.controller import SOLVERS
 from wbqp.errors import InputError, WbqpError
 from wbqp.outputs import check_outputs, is_stdout, stdout_to_stderr, write_json
-from wbqp.record import Measures, RunRecord, footprint_corners, run_arrays, write_npz
+from wbqp.record import (
+    Measures,
+    RunRecord,
+    footprint_corners,
+    run_arrays,
+    sim_as_run,
+    write_npz,
+)
 from wbqp.run import run_task
 from wbqp.signals import Interrupted, install, interrupted_in, restore
+from wbqp.sim import DEFAULT_TIMESTEP_S
 
 out = Console()
 
@@ -142,6 +150,8 @@ SUMMARY_ROWS = (
 
 def _cell(s: dict[str, Any], keys: str | tuple[str, ...], fmt: str, scale: float = 1.0) -> str:
     names = (keys,) if isinstance(keys, str) else keys
+    if any(s[k] is None for k in names):
+        return "-"
     values = [s[k] * scale if isinstance(s[k], float) else s[k] for k in names]
     return fmt.format(*values)
 
@@ -277,6 +287,115 @@ def run_command(
     if rec.aborted:
         raise RunStoppedError(
             f"the run stopped at {rec.abort_reason}; its files hold the ticks before"
+        )
+
+
+SIM_ROWS = (
+    ("ticks", "ticks", "{:d}"),
+    (
+        "CoP - p_d RMS / max \\[mm]",
+        ("cop_ref_error_rms_m", "cop_ref_error_max_m"),
+        "{:.1f} / {:.1f}",
+        1e3,
+    ),
+    ("min CoP margin \\[mm]", "min_cop_margin_m", "{:.1f}", 1e3),
+    ("max foot slip \\[mm]", "foot_slip_max_m", "{:.2f}", 1e3),
+    ("max base error \\[mm]", "base_error_max_m", "{:.1f}", 1e3),
+    ("max joint tracking error \\[rad]", "joint_tracking_error_max_rad", "{:.4f}"),
+    ("torque saturation", "torque_saturation_ratio", "{:.4f}"),
+    (
+        "controller / physics \\[us]",
+        ("controller_us_median", "physics_us_median"),
+        "{:.0f} / {:.0f}",
+    ),
+)
+
+
+@app.command("sim")
+@task_argument
+@click.option(
+    "--solver", type=click.Choice(SOLVERS), default="qp", show_default=True, help="resolution"
+)
+@click.option("--open-loop", is_flag=True, help="play `wbqp run`'s configurations instead")
+@click.option(
+    "--push",
+    "pushes",
+    multiple=True,
+    metavar="FX,FY@T:DURATION",
+    help="a force [N] on the pelvis from T for DURATION [s] (repeatable)",
+)
+@click.option(
+    "--timestep",
+    type=FiniteFloat(above=0.0),
+    default=DEFAULT_TIMESTEP_S,
+    show_default=True,
+    help="physics step [s]",
+)
+@click.option("--out", "out_path", type=click.Path(path_type=Path), help="write the run (npz)")
+@json_option("write the summary (JSON; - for stdout)")
+@click.option(
+    "--html", "html_path", type=click.Path(path_type=Path), help="write an offline HTML recording"
+)
+@click.option("--plots", "plots_dir", type=click.Path(path_type=Path), help="write PNG plots here")
+@click.option("--quiet", is_flag=True, help="no summary table")
+def sim_command(
+    task: Path,
+    solver: str,
+    open_loop: bool,
+    pushes: tuple[str, ...],
+    timestep: float,
+    out_path: Path | None,
+    json_path: Path | None,
+    html_path: Path | None,
+    plots_dir: Path | None,
+    quiet: bool,
+) -> None:
+    """Run TASK on MuJoCo, closing the loop on the simulated robot (docs/sim-output.md)."""
+    from wbqp.sim.loop import Push, simulate_task
+    from wbqp.sim.record import write_sim_npz
+
+    parsed = [Push.parse(p) for p in pushes]
+    check_outputs(
+        {"--out": out_path, "--json": json_path, "--html": html_path}, {"--plots": plots_dir}
+    )
+    with console_off_stdout(json_path):
+        bar = _progress(not quiet)
+        if bar is None:
+            rec, measures, s = simulate_task(task, solver, not open_loop, parsed, timestep)
+        else:
+            with bar:
+                job = bar.add_task(escape(f"sim {solver} {task.name}"), total=None)
+                rec, measures, s = simulate_task(
+                    task, solver, not open_loop, parsed, timestep,
+                    lambda k, n: bar.update(job, completed=k, total=n),
+                )  # fmt: skip
+        if out_path is not None:
+            write_sim_npz(out_path, rec, measures)
+        if plots_dir is not None:
+            from wbqp.viz.plots import sim_plots
+
+            sim_plots(rec, measures, plots_dir)
+    write_json(json_path, s)
+    with console_off_stdout(json_path):
+        if html_path is not None:
+            from wbqp.sim.record import sim_arrays
+            from wbqp.viz.viewer import Track, write_html
+
+            arrays = sim_as_run(sim_arrays(rec, measures))
+            write_html(Track.from_arrays(rec.robot, arrays, arrays["footprints"]), html_path)
+            out.print(f"recording: {escape(str(html_path))}")
+        if not quiet:
+            loop = "open loop" if open_loop else "closed loop"
+            table = Table(title=escape(f"{task.name} on {s['robot']}, MuJoCo, {loop}"))
+            table.add_column("")
+            table.add_column(escape(solver), justify="right")
+            for label, keys, fmt, *scale in SIM_ROWS:
+                table.add_row(label, _cell(s, keys, fmt, *scale))
+            out.print(table)
+    if rec.fell:
+        raise RunStoppedError(
+            f"the robot fell at t = {rec.fall_time_s:.3f} s ({rec.fall_cause}); its files hold "
+            "the run up to 0.5 s after"
         )
 
 

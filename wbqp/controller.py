@@ -9,10 +9,17 @@
 Each `step(q, zmp)` at tick k (period dt):
   1. the kinematics at the measured q (skipped when q is the previous step's q_next, whose
      kinematics the compiled tick already computed);
-  2. the task file's references at tick k (wbqp.scenario);
+  2. the task file's references at tick k (wbqp.scenario). The contact tasks' feedback:
+     on the controller's own configuration (q is the last q_next) a support foot's
+     placement error is corrected in one tick (gain 1/dt), which holds the feet exactly in
+     a kinematic run; on a measured q a support foot is where it lies and is only kept
+     still (gain 0): correcting its measured placement through servos that lag makes the
+     double-support chain fight itself (on MuJoCo, docs/physics.md: the CoP 33 mm RMS off
+     p_d instead of 0.4);
   3. the ZMP p and CoM acceleration c'' of Eq. (30): `zmp` as measured (a force plate, the
-     feet's sensors, a simulator's contacts), with c'' by central differences of the CoM of
-     the last three measured q; without `zmp`, the multibody ZMP of those three q
+     feet's sensors, a simulator's contacts), with c''_{k-1} = (u_{k-1} - u_{k-2}) / dt as
+     commanded (twice-differenced measured configurations are noise: 0.1 m/s^2, 9 mm of
+     ZMP, on MuJoCo); without `zmp`, the multibody ZMP of the last three q
      (wbqp.zmp.ZmpMeter), as `wbqp run` does: the ZMP of tick k-1, at rest before tick 0;
   4. the posture law u (Eq. 30) with the disturbance eps of Eq. (27), the solver, and
      q_next = q (+) v dt with the contacts held (wbqp.tick).
@@ -199,6 +206,7 @@ class Controller:
         self._history_tick = -1  # the tick of the last of them
         self._fresh = False  # the kinematics hold the last q_next
         self._q_next = self.q0
+        self._u_older = np.zeros(3)  # u_{k-2} [m/s]
 
     def references(self, q: FloatArray) -> References:
         """The references of the next tick at configuration q, without stepping."""
@@ -215,18 +223,24 @@ class Controller:
         measured = None if zmp is None else self._check(zmp, "zmp", 2)
         q = self._measure(q)
         start = time.perf_counter()
-        self._kinematics_at(q)
+        own = self._kinematics_at(q)
         kinematics_s = time.perf_counter() - start
         k = self._k
         refs = self.scenario.at(k, self.kin)
+        contact_gain = 1.0 / self.dt if own else 0.0
+        for i, role in enumerate(refs.roles):
+            if role == "contact":
+                refs.gains[i] = contact_gain
         history = self._history
-        if k == 0 and measured is None:
+        u_prev = self.posture.u_prev.copy()  # u_{k-1}, before this tick updates it
+        if measured is not None:  # c''_{k-1} as commanded: sensors are not differentiated twice
+            p, c_ddot = measured, (u_prev - self._u_older) / self.dt
+        elif k == 0:
             p, c_ddot = self.kin.c[:2].copy(), np.zeros(3)
         else:
             a, b = history[max(len(history) - 3, 0)], history[max(len(history) - 2, 0)]
             p, c_ddot = self.meter.at(a, b, q)
-            if measured is not None:
-                p = measured
+        self._u_older = u_prev
         eps = np.zeros(2) if self.disturbance is None else self.disturbance.at(k * self.dt)
         start = time.perf_counter()
         q_next, sol = self._tick(self.kin, refs, p, c_ddot, eps)
@@ -263,11 +277,14 @@ class Controller:
             self._history_tick = self._k
         return q
 
-    def _kinematics_at(self, q: FloatArray) -> None:
-        """The kinematics at q: already there when q is the last step's q_next."""
-        if not (self._fresh and (q is self._q_next or np.array_equal(q, self._q_next))):
+    def _kinematics_at(self, q: FloatArray) -> bool:
+        """The kinematics at q: already there when q is the last step's q_next. Whether it
+        is (the controller's own configuration, not a measurement)."""
+        own = self._fresh and (q is self._q_next or np.array_equal(q, self._q_next))
+        if not own:
             self.kin.update(q)
         self._fresh = False
+        return own
 
     @staticmethod
     def _check(x: FloatArray, name: str, n: int) -> FloatArray:

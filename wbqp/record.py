@@ -263,17 +263,22 @@ def footprint_corners(rec: RunRecord) -> FloatArray:
     return np.array(corners) if corners else np.zeros((0, 4, 3))
 
 
-# what `read_run` needs of an npz, with each array's number of dimensions
+# what `read_run` needs of an npz, with each array's number of dimensions: of `wbqp run`'s,
+# and of `wbqp sim`'s (docs/sim-output.md), whose CoP is NaN where nothing touches
 RUN_ARRAYS = {"t": 1, "q": 2, "com": 2, "zmp": 2, "zmp_ref": 2, "support": 2, "target_ref": 3}
+SIM_ARRAYS = {"t": 1, "q": 2, "com": 2, "cop": 2, "zmp_ref": 2, "support": 2}
+MAY_BE_NAN = ("target_ref", "cop")
 
 
 def read_run(path: Path) -> tuple[Robot, dict[str, np.ndarray]]:
-    """A run written by `wbqp run --out`, checked before use: an npz without pickled data,
-    with the arrays of a run of the robot it names (found by its config file, else by name),
-    of consistent shapes and finite. Anything else raises InputError."""
+    """A run written by `wbqp run --out` or `wbqp sim --out`, checked before use: an npz
+    without pickled data, with the arrays of a run of the robot it names (found by its
+    config file, else by name), of consistent shapes and finite. Anything else raises
+    InputError. A sim's arrays come with `zmp` (the CoP, held where nothing touched) and
+    `target_ref` (none), as a run's."""
 
     def bad(found: str) -> InputError:
-        return InputError(path, "", found, "a run written by `wbqp run --out`")
+        return InputError(path, "", found, "a run written by `wbqp run --out` or `wbqp sim --out`")
 
     if not path.is_file():
         raise bad("no such file")
@@ -282,7 +287,8 @@ def read_run(path: Path) -> tuple[Robot, dict[str, np.ndarray]]:
             arrays = {k: data[k] for k in data.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
         raise bad(f"a file that is not a readable npz ({type(exc).__name__})") from None
-    missing = [k for k in (*RUN_ARRAYS, "robot", "joint_names") if k not in arrays]
+    needed = SIM_ARRAYS if "cop" in arrays else RUN_ARRAYS
+    missing = [k for k in (*needed, "robot", "joint_names") if k not in arrays]
     if missing:
         raise bad(f"an npz without {', '.join(missing)}")
     config = str(arrays.get("robot_config", ""))
@@ -293,11 +299,11 @@ def read_run(path: Path) -> tuple[Robot, dict[str, np.ndarray]]:
         robot_name = str(arrays["robot"])[:40]
         raise bad(f"a run of robot {robot_name!r}, which cannot be loaded ({exc})") from None
     T = len(arrays["t"])
-    for key, ndim in RUN_ARRAYS.items():
+    for key, ndim in needed.items():
         a = arrays[key]
         if a.ndim != ndim or len(a) != T or a.dtype.kind not in "fb":
             raise bad(f"an array {key!r} of shape {a.shape} and type {a.dtype}")
-        if key != "target_ref" and not np.all(np.isfinite(a)):  # target_ref: NaN for none
+        if key not in MAY_BE_NAN and not np.all(np.isfinite(a)):
             raise bad(f"non-finite values in {key!r}")
     if T == 0 or arrays["q"].shape[1] != robot.full_model.nq:
         raise bad(
@@ -305,4 +311,15 @@ def read_run(path: Path) -> tuple[Robot, dict[str, np.ndarray]]:
         )
     if tuple(str(n) for n in arrays["joint_names"]) != robot.full_joint_names:
         raise bad(f"joint names that are not {robot.name}'s")
-    return robot, arrays
+    return robot, sim_as_run(arrays) if needed is SIM_ARRAYS else arrays
+
+
+def sim_as_run(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A sim's arrays with a run's `zmp` (the CoP, held where nothing touched; the CoM
+    before any contact) and `target_ref` (none), for the viewer."""
+    zmp = np.array(arrays["cop"], dtype=float)
+    for k in range(len(zmp)):
+        if not np.all(np.isfinite(zmp[k])):
+            zmp[k] = zmp[k - 1] if k else arrays["com"][0, :2]
+    target_ref = np.full((len(zmp), len(LIMBS), 3), np.nan)
+    return {**arrays, "zmp": zmp, "target_ref": target_ref}

@@ -1,10 +1,12 @@
 """A `walk` phase as references over time: footsteps, ZMP, CoM (Eq. 26) and swing feet.
 
-Swing foot: x, y by a minimum-jerk profile from lift-off to the planned footprint, z by
-step_height * 64 s^3 (1 - s)^3 over the landing height's minimum-jerk change: apex at
-mid-swing, zero velocity and acceleration at lift-off and touch-down, never below either
-footprint. Orientation: minimum-jerk along the geodesic. Hands keep their joints; the body
-orientation is held.
+Swing foot, over s = tau / duration: z by step_height * 64 s^3 (1 - s)^3 over the landing
+height's minimum-jerk change (apex at mid-swing, zero velocity and acceleration at lift-off
+and touch-down, never below either footprint); x, y and the orientation (along the
+geodesic) by a minimum-jerk profile between s = VERTICAL_SHARE and 1 - VERTICAL_SHARE, so
+that the foot lifts off and touches down vertically, with no horizontal velocity while it
+is near the floor (on MuJoCo a foot that skims forward lands early: docs/physics.md). Hands
+keep their joints; the body orientation is held.
 """
 
 from __future__ import annotations
@@ -25,6 +27,9 @@ def sole_centre(robot: Robot, foot: FootName, placement: pin.SE3) -> FloatArray:
     sole = robot.soles[foot]
     local = np.array([0.5 * (sole.x[0] + sole.x[1]), 0.5 * (sole.y[0] + sole.y[1]), sole.z])
     return np.asarray(placement.act(local))
+
+
+VERTICAL_SHARE = 0.2  # of a swing at each end, the foot moves only vertically
 
 
 class SwingTable(NamedTuple):
@@ -129,7 +134,8 @@ def swing_path(
     """Positions (n, 3) and rotations (n, 3, 3) of a swing foot at each tau [s] into its
     swing (module docstring), and the minimum-jerk progress m (n,) along the geodesic."""
     s = np.clip(np.asarray(taus, dtype=float) / duration, 0.0, 1.0)
-    m = s**3 * (10 - 15 * s + 6 * s * s)
+    h = np.clip((s - VERTICAL_SHARE) / (1.0 - 2.0 * VERTICAL_SHARE), 0.0, 1.0)
+    m = h**3 * (10 - 15 * h + 6 * h * h)  # minimum jerk between the vertical parts
     positions = start.translation + np.outer(m, end.translation - start.translation)
     positions[:, 2] += height * 64 * s**3 * (1 - s) ** 3
     rotvec = pin.log3(end.rotation @ start.rotation.T)

@@ -15,6 +15,7 @@ import pinocchio as pin
 
 from wbqp.outputs import write_atomic
 from wbqp.record import Measures, RunRecord
+from wbqp.sim.record import SimMeasures, SimRecord
 from wbqp.types import FEET
 from wbqp.zmp import support_polygon
 
@@ -172,3 +173,60 @@ def gains_plane(report: dict[str, float], path: Path) -> None:
     ax.set_title(f"Stability regions, w_n = {w:.2f} 1/s (c_z = {report['cz']} m)")
     ax.legend(fontsize=8, loc="upper right")
     _save(fig, path)
+
+
+def sim_plots(rec: SimRecord, m: SimMeasures, folder: Path) -> list[Path]:
+    """A physics run's plots: the CoP against p_d, with the CoP's margin in the support
+    polygon of the loaded soles; the top view; the foot loads and the pushes."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / "sim_cop.png", folder / "sim_top_view.png", folder / "sim_loads.png"]
+    fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
+    for i, axis in enumerate("xy"):
+        axes[i].plot(rec.t, rec.zmp_ref[:, i], "k--", lw=1, label="p_d")
+        axes[i].plot(rec.t, rec.cop[:, i], color="tab:red", lw=1, label="CoP (contact forces)")
+        axes[i].set_ylabel(f"{axis} [m]")
+    axes[0].legend(loc="best", fontsize=8)
+    axes[2].plot(rec.t, 1e3 * m.margin, color="tab:red", lw=1)
+    axes[2].axhline(0.0, color="k", lw=0.5)
+    axes[2].set_ylabel("CoP margin [mm]")
+    axes[2].set_xlabel("t [s]")
+    _mark_fall(rec, axes)
+    _save(fig, paths[0])
+
+    fig, ax = plt.subplots(figsize=(8, 6))
+    robot = rec.robot
+    for k in range(0, len(rec.t), max(1, len(rec.t) // 40)):
+        loaded = [i for i in range(2) if m.loaded[k, i]]
+        for i in loaded:
+            corners = robot.soles[FEET[i]].corners(pin.SE3(m.rotations[k, i], m.feet[k, i]))
+            hull = support_polygon(corners)
+            ax.fill(hull[:, 0], hull[:, 1], color="0.85", lw=0)
+    ax.plot(rec.zmp_ref[:, 0], rec.zmp_ref[:, 1], "k--", lw=1, label="p_d")
+    ax.plot(rec.cop[:, 0], rec.cop[:, 1], color="tab:red", lw=0.8, label="CoP")
+    ax.plot(rec.com[:, 0], rec.com[:, 1], color="tab:blue", lw=1, label="CoM")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", fontsize=8)
+    _save(fig, paths[1])
+
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
+    for i, foot in enumerate(FEET):
+        axes[0].plot(rec.t, rec.foot_force[:, i], lw=1, label=foot)
+    axes[0].axhline(robot.total_mass_kg * 9.81, color="k", lw=0.5, ls=":", label="weight")
+    axes[0].set_ylabel("vertical force [N]")
+    axes[0].legend(loc="best", fontsize=8)
+    for i, axis in enumerate("xy"):
+        axes[1].plot(rec.t, rec.push[:, i], lw=1, label=f"push {axis}")
+    axes[1].set_ylabel("push on the pelvis [N]")
+    axes[1].set_xlabel("t [s]")
+    axes[1].legend(loc="best", fontsize=8)
+    _mark_fall(rec, axes)
+    _save(fig, paths[2])
+    return paths
+
+
+def _mark_fall(rec: SimRecord, axes: Any) -> None:
+    if rec.fall_time_s is not None:
+        for ax in axes:
+            ax.axvline(rec.fall_time_s, color="tab:red", lw=0.8, ls=":")

@@ -68,7 +68,7 @@ class Track:
             corners = [
                 robot.soles[foot].corners(data.oMf[robot.limbs[foot].frame_id])
                 for i, foot in enumerate(FEET)
-                if support[k, i]
+                if support[k, i] or not support[k].any()  # none (a sim's fall): both
             ]
             hull = support_polygon(np.vstack(corners))
             key = tuple(np.round(hull.ravel(), 4))
