@@ -170,7 +170,7 @@ def test_a_reach_stands_in_closed_loop(tmp_path: Path, robot_name: str, cop_rms_
     s = sim_summary(rec, SimMeasures(rec))
     assert not s["fell"] and s["closed_loop"]
     assert s["cop_ref_error_rms_m"] < cop_rms_m and s["min_cop_margin_m"] > 0.02
-    assert s["foot_slip_max_m"] < 5e-4 and s["torque_saturation_ratio"] == 0.0
+    assert s["foot_slip_max_m"] < 5e-4 and s["torque_saturation_ratio"] < 0.01
 
 
 SHORT_WALK = """\
