@@ -97,6 +97,52 @@ def test_a_measured_zmp_enters_eq_30(tmp_path: Path) -> None:
     assert abs(moved[1][1] - moved[0][1]) < 0.02 * expected
 
 
+def test_support_feet_are_fed_back_only_on_the_controllers_own_q(tmp_path: Path) -> None:
+    """On q_next (or a copy) the support feet's placement error is corrected in one tick
+    (gain 1/dt); on a measured q they are kept still where they lie (gain 0)."""
+    ctl = wbqp.Controller.from_task(write_task(tmp_path, REACH), solver="qp")
+    step = ctl.step(ctl.q0.copy())
+    contacts = [i for i, role in enumerate(step.references.roles) if role == "contact"]
+    assert contacts and np.allclose(step.references.gains[contacts], 0.0)  # q0: measured
+    step = ctl.step(step.q_next)
+    assert np.allclose(step.references.gains[contacts], 1.0 / ctl.dt)
+    measured = step.q_next.copy()
+    measured[7] += 1e-3  # a joint a milliradian off the controller's own
+    step = ctl.step(measured)
+    assert np.allclose(step.references.gains[contacts], 0.0)
+    data = ctl.robot.model.createData()
+    pin.computeJointJacobians(ctl.robot.model, data, measured)
+    pin.updateFramePlacements(ctl.robot.model, data)
+    for i in range(2):
+        J = pin.getFrameJacobian(
+            ctl.robot.model, data, ctl.robot.limbs[FEET[i]].frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        if FEET[i] in step.references.support:
+            assert np.linalg.norm(J @ step.v) < 1e-9
+
+
+def test_the_lean_cancels_a_steady_cop_offset(tmp_path: Path) -> None:
+    """A measured CoP held 20 mm off the ZMP of the CoM's own motion (a steady side force)
+    makes the lean converge to that offset, and the CoM move against it."""
+    hold = "robot: g1\ndt: 0.005\nphases:\n  - duration: 3.0\n    support: double\n"
+    task, robot = wbqp.load_task(write_task(tmp_path, hold))
+    task = task.model_copy(
+        update={"controller": task.controller.model_copy(update={"lean_time": 0.3})}
+    )
+    ctl = wbqp.Controller.from_task(task)
+    data = robot.model.createData()
+    q, offset = ctl.q0.copy(), np.array([0.0, 0.02])
+    coms = [pin.centerOfMass(robot.model, data, q).copy()] * 3
+    for _ in range(ctl.n_ticks):
+        c_ddot = (coms[-1] - 2 * coms[-2] + coms[-3]) / ctl.dt**2
+        p = coms[-2][:2] - c_ddot[:2] * coms[-2][2] / 9.81 + offset
+        step = ctl.step(q, zmp=p)
+        q = step.q_next
+        coms = [*coms[-2:], pin.centerOfMass(robot.model, data, q).copy()]
+    assert np.allclose(ctl.lean, offset, atol=1e-3)
+    assert np.allclose(step.com_ref[:2] - coms[-1][:2], offset, atol=2e-3)
+
+
 @pytest.mark.parametrize(
     "q_change, zmp, words",
     [

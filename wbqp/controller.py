@@ -20,7 +20,15 @@ Each `step(q, zmp)` at tick k (period dt):
      feet's sensors, a simulator's contacts), with c''_{k-1} = (u_{k-1} - u_{k-2}) / dt as
      commanded (twice-differenced measured configurations are noise: 0.1 m/s^2, 9 mm of
      ZMP, on MuJoCo); without `zmp`, the multibody ZMP of the last three q
-     (wbqp.zmp.ZmpMeter), as `wbqp run` does: the ZMP of tick k-1, at rest before tick 0;
+     (wbqp.zmp.ZmpMeter), as `wbqp run` does: the ZMP of tick k-1, at rest before tick 0.
+     With a measured ZMP and `lean_time` > 0, the lean (an addition): delta, the CoP's
+     offset from the ZMP of the measured CoM's own motion, p - (c - c'' c_z / g) (c'' by
+     central differences of the measured CoM; a steady external force f at height h makes
+     it f h / (m g)), low-passed with time constant `lean_time`, is taken off c_d, so that
+     the robot leans against the force and the CoP comes back to p_d. Eq. (30) alone
+     settles with e_p = k_c delta / (k_c - k_p): further off than standing stiff. The
+     references are made from the unleaned CoM (at a phase start), and `Step.com_ref`
+     stays c_d. Off by default: on walks it costs CoP accuracy (docs/physics.md);
   4. the posture law u (Eq. 30) with the disturbance eps of Eq. (27), the solver, and
      q_next = q (+) v dt with the contacts held (wbqp.tick).
 `Step.tick_s` is the wall time of 1 and 4 (not the argument checks), the figure `wbqp run`
@@ -46,7 +54,7 @@ from wbqp.errors import ArgumentError, ScenarioEndedError
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits, Limit, PositionLimit, VelocityLimit
 from wbqp.robot import Robot
-from wbqp.scenario import References, Scenario
+from wbqp.scenario import GRAVITY, References, Scenario
 from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.hierarchy import damped_hierarchy
@@ -113,11 +121,14 @@ class Controller:
         solver_name: str,
         gains: tuple[float, float],
         disturbance: Disturbance | None = None,
+        lean_time_s: float = 0.0,
     ) -> None:
-        """`source` makes the references anew (at reset); `gains` are k_p, k_c of Eq. (30).
-        Use `from_task` or `from_tasks`."""
+        """`source` makes the references anew (at reset); `gains` are k_p, k_c of Eq. (30);
+        `lean_time_s` the lean's time constant (module docstring; 0: none). Use
+        `from_task` or `from_tasks`."""
         self.robot, self.dt, self.solver, self.solver_name = robot, dt, solver, solver_name
         self._source, self.gains, self.disturbance = source, gains, disturbance
+        self.lean_time_s = lean_time_s
         self.kin = Kinematics(robot)
         self.meter = ZmpMeter(robot, dt)
         self.contacts = ContactKeeper(robot)
@@ -151,6 +162,7 @@ class Controller:
             solver,
             (task.controller.kp, task.controller.kc),
             Disturbance(d.amplitude, d.rate, d.seed, d.stop_at),
+            task.controller.lean_time,
         )
 
     @classmethod
@@ -162,11 +174,17 @@ class Controller:
         solver: str = "qp",
         limits: Sequence[Limit] = (PositionLimit(), VelocityLimit()),
         qp_backend: str = "daqp",
+        lean_time_s: float = 0.0,
     ) -> Controller:
         """The controller of task objects (wbqp.tasks): their targets, set in code between
-        steps, are each tick's references; `limits` bound the QP's joint rates."""
+        steps, are each tick's references; `limits` bound the QP's joint rates;
+        `lean_time_s` as in the module docstring."""
         if isinstance(dt, bool) or not (isinstance(dt, float | int) and 0 < dt <= 0.1):
             raise ArgumentError("dt", repr(dt), "a control period in (0, 0.1] s")
+        if isinstance(lean_time_s, bool) or not (
+            isinstance(lean_time_s, float | int) and 0 <= lean_time_s <= 3600
+        ):
+            raise ArgumentError("lean_time_s", repr(lean_time_s), "a time constant in [0, 3600] s")
         stack = TaskStack(tasks, float(dt))
         com = stack.com or ComTask()
         if solver == "qp":
@@ -182,7 +200,9 @@ class Controller:
         why = discrete_instability(com.kp, com.kc, omega_n(robot.nominal_com[2]), float(dt))
         if why is not None:
             raise ArgumentError("ComTask gains", f"unstable at dt = {dt} s: {why}", "stable gains")
-        return cls(robot, float(dt), lambda: stack, engine, solver, (com.kp, com.kc))
+        return cls(
+            robot, float(dt), lambda: stack, engine, solver, (com.kp, com.kc), None, lean_time_s
+        )
 
     @property
     def n_ticks(self) -> int | None:
@@ -207,6 +227,8 @@ class Controller:
         self._fresh = False  # the kinematics hold the last q_next
         self._q_next = self.q0
         self._u_older = np.zeros(3)  # u_{k-2} [m/s]
+        self.lean = np.zeros(2)  # the low-passed delta taken off c_d [m]
+        self._coms: list[FloatArray] = []  # the CoM at the last three measured ticks [m]
 
     def references(self, q: FloatArray) -> References:
         """The references of the next tick at configuration q, without stepping."""
@@ -226,7 +248,9 @@ class Controller:
         own = self._kinematics_at(q)
         kinematics_s = time.perf_counter() - start
         k = self._k
+        self.kin.c[:2] += self.lean  # the references see the robot as it would be unleaned
         refs = self.scenario.at(k, self.kin)
+        self.kin.c[:2] -= self.lean
         contact_gain = 1.0 / self.dt if own else 0.0
         for i, role in enumerate(refs.roles):
             if role == "contact":
@@ -242,9 +266,14 @@ class Controller:
             p, c_ddot = self.meter.at(a, b, q)
         self._u_older = u_prev
         eps = np.zeros(2) if self.disturbance is None else self.disturbance.at(k * self.dt)
+        com_ref = refs.com.copy()
+        if measured is not None and self.lean_time_s > 0.0:
+            self._lean(measured)
+            refs.com[:2] -= self.lean  # for this tick only: restored below
         start = time.perf_counter()
         q_next, sol = self._tick(self.kin, refs, p, c_ddot, eps)
         tick_s = kinematics_s + time.perf_counter() - start
+        refs.com[:] = com_ref
         self._k += 1
         self._fresh, self._q_next = True, q_next
         return Step(
@@ -253,7 +282,7 @@ class Controller:
             ok=sol.ok,
             unmet=sol.unmet,
             t=k * self.dt,
-            com_ref=refs.com.copy(),
+            com_ref=com_ref,
             zmp_ref=refs.zmp.copy(),
             zmp=p,
             eps=eps,
@@ -261,6 +290,19 @@ class Controller:
             references=refs,
             solution=sol,
         )
+
+    def _lean(self, p: FloatArray) -> None:
+        """The lean (module docstring) after measuring the CoP p: delta is p less the ZMP
+        of the measured CoM's own motion, c - c''/w_n^2 (c'' by central differences of the
+        CoM at the last three ticks), so that the controller's moves do not feed it."""
+        c = self.kin.c.copy()
+        self._coms = [*self._coms[-2:], c]
+        if len(self._coms) < 3:
+            return
+        before, mid, now = self._coms
+        c_ddot = (now - 2.0 * mid + before) / self.dt**2
+        delta = p - (mid[:2] - c_ddot[:2] * mid[2] / GRAVITY)
+        self.lean += min(self.dt / self.lean_time_s, 1.0) * (delta - self.lean)
 
     def _measure(self, q: FloatArray) -> FloatArray:
         """Check q and keep it in the history (what reading a sensor costs, untimed)."""

@@ -51,6 +51,9 @@ class ControllerConfig(StrictModel):
     kp: Gain = 1.0  # ZMP gain k_p [1/s]
     kc: PositiveGain = 6.0  # CoM gain k_c [1/s]
     task_gain: PositiveGain = 20.0  # addition: feedback on limb and body pose errors [1/s]
+    # addition: with a measured ZMP, the time constant of the lean that cancels a steady
+    # external force (wbqp.controller; 0: none) [s]
+    lean_time: Annotated[Real, within(0.0, 3600.0)] = 0.0
 
 
 class LimitsConfig(StrictModel):

@@ -22,6 +22,7 @@ import numpy as np
 from wbqp.sim.model import BODY_CLASS, PhysicsModel
 from wbqp.types import FEET, FloatArray
 
+_NORMAL_TANGENTS = np.arange(3)  # a contact's rows in efc_force (elliptic cone, condim 3)
 SENSOR_PERIOD_S = 0.001  # the contact forces and servo torques are sampled at 1 kHz
 
 
@@ -120,14 +121,21 @@ class Simulation:
         geoms = contact.geom[:ncon]
         frames = contact.frame[:ncon].reshape(ncon, 3, 3)  # rows: normal, tangents
         adr = contact.efc_address[:ncon]
-        local = np.stack([d.efc_force[adr], d.efc_force[adr + 1], d.efc_force[adr + 2]], axis=1)
+        local = d.efc_force[adr[:, None] + _NORMAL_TANGENTS]  # (ncon, 3): contact frames
         world = np.einsum("nij,ni->nj", frames, local)  # on geom 2 from geom 1
         floor = self.physics.floor_geom
         robot_second = geoms[:, 1] != floor
         world[~robot_second] *= -1.0  # the force on the robot's geometry
         other = np.where(robot_second, geoms[:, 1], geoms[:, 0])
         force = world.sum(axis=0)
-        moment = np.cross(contact.pos[:ncon], world).sum(axis=0)
+        r = contact.pos[:ncon]
+        moment = np.array(
+            [
+                r[:, 1] @ world[:, 2] - r[:, 2] @ world[:, 1],
+                r[:, 2] @ world[:, 0] - r[:, 0] @ world[:, 2],
+                r[:, 0] @ world[:, 1] - r[:, 1] @ world[:, 0],
+            ]
+        )  # the sum of r x f
         feet = np.zeros(2)
         sole = self._sole_of_geom[other]
         for i in range(2):
