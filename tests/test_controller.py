@@ -99,17 +99,19 @@ def test_a_measured_zmp_enters_eq_30(tmp_path: Path) -> None:
 
 def test_support_feet_are_fed_back_only_on_the_controllers_own_q(tmp_path: Path) -> None:
     """On q_next (or a copy) the support feet's placement error is corrected in one tick
-    (gain 1/dt); on a measured q they are kept still where they lie (gain 0)."""
+    (gain 1/dt); on a measured q slowly (MEASURED_CONTACT_GAIN): a foot where it is held is
+    kept still."""
     ctl = wbqp.Controller.from_task(write_task(tmp_path, REACH), solver="qp")
     step = ctl.step(ctl.q0.copy())
     contacts = [i for i, role in enumerate(step.references.roles) if role == "contact"]
-    assert contacts and np.allclose(step.references.gains[contacts], 0.0)  # q0: measured
+    slow = wbqp.controller.MEASURED_CONTACT_GAIN
+    assert contacts and np.allclose(step.references.gains[contacts], slow)  # q0: measured
     step = ctl.step(step.q_next)
     assert np.allclose(step.references.gains[contacts], 1.0 / ctl.dt)
     measured = step.q_next.copy()
     measured[7] += 1e-3  # a joint a milliradian off the controller's own
     step = ctl.step(measured)
-    assert np.allclose(step.references.gains[contacts], 0.0)
+    assert np.allclose(step.references.gains[contacts], slow)
     data = ctl.robot.model.createData()
     pin.computeJointJacobians(ctl.robot.model, data, measured)
     pin.updateFramePlacements(ctl.robot.model, data)
@@ -119,6 +121,35 @@ def test_support_feet_are_fed_back_only_on_the_controllers_own_q(tmp_path: Path)
         )
         if FEET[i] in step.references.support:
             assert np.linalg.norm(J @ step.v) < 1e-9
+
+
+def test_foot_force_difference_control_moves_the_unloaded_foot_down(tmp_path: Path) -> None:
+    """In double support, a right foot measured carrying less than its share of the load
+    (p_d projected between the soles' centres) is moved down at force_gain (F_d - F); with
+    its share it is kept still (the first tick: the measured q is where the feet are held)."""
+    hold = "robot: talos\ndt: 0.005\nbase_limb: left_foot\nphases:\n  - duration: 1.0\n"
+    path = write_task(tmp_path, hold)
+    for right_force in (0.0, 200.0, 450.0):
+        ctl = wbqp.Controller.from_task(path)
+        robot, model = ctl.robot, ctl.robot.model
+        data = model.createData()
+        forces = np.array([900.0 - right_force, right_force])
+        step = ctl.step(ctl.q0.copy(), zmp=ctl.kin.c[:2].copy(), foot_forces=forces)
+        pin.computeJointJacobians(model, data, ctl.q0)
+        pin.updateFramePlacements(model, data)
+        centres = []
+        for foot in FEET:
+            sole = robot.soles[foot]
+            local = np.array([np.mean(sole.x), np.mean(sole.y), sole.z])
+            centres.append(data.oMf[robot.limbs[foot].frame_id].act(local)[:2])
+        axis = centres[0] - centres[1]
+        share = (step.zmp_ref - centres[1]) @ axis / (axis @ axis)
+        expected = -ctl.force_gain * ((1 - share) * 900.0 - right_force)
+        J = pin.getFrameJacobian(
+            model, data, robot.limbs["right_foot"].frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        assert (J @ step.v)[2] == pytest.approx(expected, abs=1e-6)
+    assert ctl.force_gain == pytest.approx(3e-5)
 
 
 def test_the_lean_cancels_a_steady_cop_offset(tmp_path: Path) -> None:

@@ -12,10 +12,16 @@ Each `step(q, zmp)` at tick k (period dt):
   2. the task file's references at tick k (wbqp.scenario). The contact tasks' feedback:
      on the controller's own configuration (q is the last q_next) a support foot's
      placement error is corrected in one tick (gain 1/dt), which holds the feet exactly in
-     a kinematic run; on a measured q a support foot is where it lies and is only kept
-     still (gain 0): correcting its measured placement through servos that lag makes the
-     double-support chain fight itself (on MuJoCo, docs/physics.md: the CoP 33 mm RMS off
-     p_d instead of 0.4);
+     a kinematic run; on a measured q a support foot is where it lies, and its error is
+     corrected slowly (MEASURED_CONTACT_GAIN, 1/s): correcting a measured placement in one
+     tick through servos that lag makes the double-support chain fight itself (on MuJoCo,
+     docs/physics.md: the CoP 33 mm RMS off p_d instead of 0.4). With `foot_forces`
+     measured in double support, the foot force difference control (an addition, after
+     Kajita et al., IROS 2010): the support foot that is not the base limb moves
+     vertically at -force_gain (F_d - F), F its measured vertical force and F_d its share
+     of the total that p_d asks for (p_d projected on the line between the soles'
+     centres), so that the load goes where the plan puts the ZMP and a foot is unloaded
+     before it lifts off (position-controlled legs split the load by their compliance);
   3. the ZMP p and CoM acceleration c'' of Eq. (30): `zmp` as measured (a force plate, the
      feet's sensors, a simulator's contacts), with c''_{k-1} = (u_{k-1} - u_{k-2}) / dt as
      commanded (twice-differenced measured configurations are noise: 0.1 m/s^2, 9 mm of
@@ -59,13 +65,15 @@ from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.hierarchy import damped_hierarchy
 from wbqp.solvers.qp import QpSolver
-from wbqp.taskfile import TaskFile, load_task
+from wbqp.taskfile import ControllerConfig, TaskFile, load_task
 from wbqp.tasks import ComTask, PostureTask, Task, TaskStack
 from wbqp.tick import Tick, make_tick
-from wbqp.types import FloatArray
+from wbqp.types import FEET, FloatArray
 from wbqp.zmp import ZmpMeter
 
 SOLVERS = ("qp", "fsem", "placo")
+MEASURED_CONTACT_GAIN = 1.0  # [1/s]: a measured support foot's placement error, corrected slowly
+FORCE_GAIN = ControllerConfig().force_gain  # [m/(s N)]: the task files' default
 
 
 @dataclass
@@ -122,13 +130,19 @@ class Controller:
         gains: tuple[float, float],
         disturbance: Disturbance | None = None,
         lean_time_s: float = 0.0,
+        force_gain: float = FORCE_GAIN,
     ) -> None:
         """`source` makes the references anew (at reset); `gains` are k_p, k_c of Eq. (30);
-        `lean_time_s` the lean's time constant (module docstring; 0: none). Use
-        `from_task` or `from_tasks`."""
+        `lean_time_s` the lean's time constant, `force_gain` the foot force difference
+        control's gain [m/(s N)] (module docstring; 0: none). Use `from_task` or
+        `from_tasks`."""
         self.robot, self.dt, self.solver, self.solver_name = robot, dt, solver, solver_name
         self._source, self.gains, self.disturbance = source, gains, disturbance
         self.lean_time_s = lean_time_s
+        self.force_gain = force_gain
+        self._sole_centres = [
+            np.array([0.5 * sum(s.x), 0.5 * sum(s.y), s.z]) for s in (robot.soles[f] for f in FEET)
+        ]
         self.kin = Kinematics(robot)
         self.meter = ZmpMeter(robot, dt)
         self.contacts = ContactKeeper(robot)
@@ -163,6 +177,7 @@ class Controller:
             (task.controller.kp, task.controller.kc),
             Disturbance(d.amplitude, d.rate, d.seed, d.stop_at),
             task.controller.lean_time,
+            task.controller.force_gain,
         )
 
     @classmethod
@@ -175,6 +190,7 @@ class Controller:
         limits: Sequence[Limit] = (PositionLimit(), VelocityLimit()),
         qp_backend: str = "daqp",
         lean_time_s: float = 0.0,
+        force_gain: float = FORCE_GAIN,
     ) -> Controller:
         """The controller of task objects (wbqp.tasks): their targets, set in code between
         steps, are each tick's references; `limits` bound the QP's joint rates;
@@ -185,6 +201,10 @@ class Controller:
             isinstance(lean_time_s, float | int) and 0 <= lean_time_s <= 3600
         ):
             raise ArgumentError("lean_time_s", repr(lean_time_s), "a time constant in [0, 3600] s")
+        if isinstance(force_gain, bool) or not (
+            isinstance(force_gain, float | int) and 0 <= force_gain <= 0.01
+        ):
+            raise ArgumentError("force_gain", repr(force_gain), "a gain in [0, 0.01] m/(s N)")
         stack = TaskStack(tasks, float(dt))
         com = stack.com or ComTask()
         if solver == "qp":
@@ -200,8 +220,9 @@ class Controller:
         why = discrete_instability(com.kp, com.kc, omega_n(robot.nominal_com[2]), float(dt))
         if why is not None:
             raise ArgumentError("ComTask gains", f"unstable at dt = {dt} s: {why}", "stable gains")
+        gains = (com.kp, com.kc)
         return cls(
-            robot, float(dt), lambda: stack, engine, solver, (com.kp, com.kc), None, lean_time_s
+            robot, float(dt), lambda: stack, engine, solver, gains, None, lean_time_s, force_gain
         )
 
     @property
@@ -235,14 +256,18 @@ class Controller:
         self._kinematics_at(self._measure(q))
         return self.scenario.at(self._k, self.kin)
 
-    def step(self, q: FloatArray, zmp: FloatArray | None = None) -> Step:
+    def step(
+        self, q: FloatArray, zmp: FloatArray | None = None, foot_forces: FloatArray | None = None
+    ) -> Step:
         """One tick from the measured configuration q (robot.model) and, optionally, the
-        measured ZMP [x, y] in the world frame [m]; see the module docstring."""
+        measured ZMP [x, y] in the world frame [m] and the measured vertical forces on the
+        left and right foot [N]; see the module docstring."""
         if self.n_ticks is not None and self._k >= self.n_ticks:
             raise ScenarioEndedError(
                 f"the task has {self.n_ticks} ticks and all were stepped; reset() starts again"
             )
         measured = None if zmp is None else self._check(zmp, "zmp", 2)
+        forces = None if foot_forces is None else self._check(foot_forces, "foot_forces", 2)
         q = self._measure(q)
         start = time.perf_counter()
         own = self._kinematics_at(q)
@@ -251,7 +276,7 @@ class Controller:
         self.kin.c[:2] += self.lean  # the references see the robot as it would be unleaned
         refs = self.scenario.at(k, self.kin)
         self.kin.c[:2] -= self.lean
-        contact_gain = 1.0 / self.dt if own else 0.0
+        contact_gain = 1.0 / self.dt if own else MEASURED_CONTACT_GAIN
         for i, role in enumerate(refs.roles):
             if role == "contact":
                 refs.gains[i] = contact_gain
@@ -270,10 +295,15 @@ class Controller:
         if measured is not None and self.lean_time_s > 0.0:
             self._lean(measured)
             refs.com[:2] -= self.lean  # for this tick only: restored below
+        other = refs.foot_index
+        if forces is not None and other >= 0 and self.force_gain > 0.0:
+            refs.ref_twist[other, 2] += self._force_difference(refs, forces)
         start = time.perf_counter()
         q_next, sol = self._tick(self.kin, refs, p, c_ddot, eps)
         tick_s = kinematics_s + time.perf_counter() - start
         refs.com[:] = com_ref
+        if forces is not None and other >= 0 and self.force_gain > 0.0:
+            refs.ref_twist[other, 2] = 0.0  # a support foot's twist is zero
         self._k += 1
         self._fresh, self._q_next = True, q_next
         return Step(
@@ -290,6 +320,19 @@ class Controller:
             references=refs,
             solution=sol,
         )
+
+    def _force_difference(self, refs: References, forces: FloatArray) -> float:
+        """The vertical velocity [m/s] of the support foot that is not the base limb which
+        moves the load split towards the one p_d asks for (module docstring)."""
+        centres = [
+            self.kin.placement(foot).act(self._sole_centres[i]) for i, foot in enumerate(FEET)
+        ]
+        axis = centres[0][:2] - centres[1][:2]
+        share = float(np.clip((refs.zmp - centres[1][:2]) @ axis / (axis @ axis), 0.0, 1.0))
+        total = forces[0] + forces[1]
+        wanted = np.array([share * total, (1.0 - share) * total])
+        i = refs.foot_index
+        return -self.force_gain * float(wanted[i] - forces[i])
 
     def _lean(self, p: FloatArray) -> None:
         """The lean (module docstring) after measuring the CoP p: delta is p less the ZMP

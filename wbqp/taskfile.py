@@ -54,6 +54,10 @@ class ControllerConfig(StrictModel):
     # addition: with a measured ZMP, the time constant of the lean that cancels a steady
     # external force (wbqp.controller; 0: none) [s]
     lean_time: Annotated[Real, within(0.0, 3600.0)] = 0.0
+    # addition: with measured foot forces, the foot force difference control's gain (the
+    # support foot that is not the base limb moves down at this rate per newton it carries
+    # less than p_d asks for; wbqp.controller; 0: none) [m/(s N)]
+    force_gain: Annotated[Real, within(0.0, 0.01)] = 3e-5
 
 
 class LimitsConfig(StrictModel):

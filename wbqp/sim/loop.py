@@ -137,7 +137,7 @@ def simulate(
         v_des = np.zeros(full.nv)
         if closed_loop:
             zmp = meas.cop if np.all(np.isfinite(meas.cop)) else None
-            step = ctl.step(robot.from_full(q_full), zmp)
+            step = ctl.step(robot.from_full(q_full), zmp, meas.foot_force)
             v_des[v_index] = step.v
             q_next = q_cmd.copy()
             q_next[7:] += v_des[6:] * dt  # revolute joints: q and v entries match one to one
