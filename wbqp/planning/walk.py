@@ -1,12 +1,16 @@
 """A `walk` phase as references over time: footsteps, ZMP, CoM (Eq. 26) and swing feet.
 
-Swing foot, over s = tau / duration: z by step_height * 64 s^3 (1 - s)^3 over the landing
-height's minimum-jerk change (apex at mid-swing, zero velocity and acceleration at lift-off
-and touch-down, never below either footprint); x, y and the orientation (along the
-geodesic) by a minimum-jerk profile between s = VERTICAL_SHARE and 1 - VERTICAL_SHARE, so
-that the foot lifts off and touches down vertically, with no horizontal velocity while it
-is near the floor (on MuJoCo a foot that skims forward lands early: docs/physics.md). Hands
-keep their joints; the body orientation is held.
+Swing foot, over s = tau / duration: z by step_height * 16 s^2 (1 - s)^2 over the landing
+height's change (apex at mid-swing, zero vertical velocity at lift-off and touch-down,
+never below either footprint; it clears the floor faster than a minimum-jerk bump, 5 mm at
+s = 0.1 for a 4 cm step); x, y and the orientation (along the geodesic) by a minimum-jerk
+profile between s = VERTICAL_SHARE and 1 - VERTICAL_SHARE, so that the foot lifts off and
+touches down vertically, with no horizontal velocity while it is near the floor. On
+MuJoCo (docs/physics.md), with the foot force control, the Talos walk's CoP is 25 mm RMS
+off p_d with no vertical part (and a 64 s^3 (1 - s)^3 bump), 28 mm with this one
+(0.1), 32-33 mm with 0.2: the shorter
+the horizontal part, the harder the swing leg accelerates and the further it drags the
+ZMP. Hands keep their joints; the body orientation is held.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ def sole_centre(robot: Robot, foot: FootName, placement: pin.SE3) -> FloatArray:
     return np.asarray(placement.act(local))
 
 
-VERTICAL_SHARE = 0.2  # of a swing at each end, the foot moves only vertically
+VERTICAL_SHARE = 0.1  # of a swing at each end, the foot moves only vertically
 
 
 class SwingTable(NamedTuple):
@@ -137,7 +141,7 @@ def swing_path(
     h = np.clip((s - VERTICAL_SHARE) / (1.0 - 2.0 * VERTICAL_SHARE), 0.0, 1.0)
     m = h**3 * (10 - 15 * h + 6 * h * h)  # minimum jerk between the vertical parts
     positions = start.translation + np.outer(m, end.translation - start.translation)
-    positions[:, 2] += height * 64 * s**3 * (1 - s) ** 3
+    positions[:, 2] += height * 16 * s**2 * (1 - s) ** 2
     rotvec = pin.log3(end.rotation @ start.rotation.T)
     return positions, rotations_along(rotvec, m) @ start.rotation, m
 
