@@ -3,6 +3,9 @@
 name: single_support_reach
 robot: talos
 dt: 0.005
+# k_p 4: on MuJoCo, in closed loop, the CoP stays 3 mm RMS off p_d (33 mm with k_p 1,
+# where the sensed ZMP's feedback is too weak for the swing of the lifted leg)
+controller: {kp: 4.0, kc: 6.0}
 phases:
   - duration: 2.0
     support: double

@@ -3,7 +3,12 @@
 name: walk
 robot: talos
 dt: 0.005
-controller: {kp: 1.0, kc: 6.0}
+# k_p 4: the ZMP feedback strong enough that the swing leg's momentum does not drag the
+# multibody ZMP off p_d (8.8 mm RMS kinematically, 19 mm with k_p 1); stable by the exact
+# condition 0 <= k_p < k_c, k_c dt < 2 (docs/stability.md), though past the Lyapunov
+# bound (38). On MuJoCo the CoP is then 26 mm RMS off p_d in closed loop, 45 mm with k_p 1
+# (docs/physics.md).
+controller: {kp: 4.0, kc: 6.0}
 phases:
   - walk:
       distance: 0.6

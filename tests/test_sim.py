@@ -154,6 +154,7 @@ STAND_REACH = """\
 name: stand_reach
 robot: {robot}
 dt: 0.005
+controller: {{kp: 4.0, kc: 6.0}}
 phases:
   - duration: 1.0
     support: double

@@ -23,10 +23,11 @@ Each `step(q, zmp)` at tick k (period dt):
      centres), so that the load goes where the plan puts the ZMP and a foot is unloaded
      before it lifts off (position-controlled legs split the load by their compliance);
   3. the ZMP p and CoM acceleration c'' of Eq. (30): `zmp` as measured (a force plate, the
-     feet's sensors, a simulator's contacts), with c''_{k-1} = (u_{k-1} - u_{k-2}) / dt as
-     commanded (twice-differenced measured configurations are noise: 0.1 m/s^2, 9 mm of
-     ZMP, on MuJoCo); without `zmp`, the multibody ZMP of the last three q
+     feet's sensors, a simulator's contacts), with c'' by central differences of the CoM of
+     the last three measured q; without `zmp`, the multibody ZMP of those three q
      (wbqp.zmp.ZmpMeter), as `wbqp run` does: the ZMP of tick k-1, at rest before tick 0.
+     (c'' as commanded, (u_{k-1} - u_{k-2}) / dt, is smoother but not what the measured
+     ZMP holds: on MuJoCo it let k_p = 1 walk but made k_p >= 2 fall; docs/physics.md.)
      With a measured ZMP and `lean_time` > 0, the lean (an addition): delta, the CoP's
      offset from the ZMP of the measured CoM's own motion, p - (c - c'' c_z / g) (c'' by
      central differences of the measured CoM; a steady external force f at height h makes
@@ -247,7 +248,6 @@ class Controller:
         self._history_tick = -1  # the tick of the last of them
         self._fresh = False  # the kinematics hold the last q_next
         self._q_next = self.q0
-        self._u_older = np.zeros(3)  # u_{k-2} [m/s]
         self.lean = np.zeros(2)  # the low-passed delta taken off c_d [m]
         self._coms: list[FloatArray] = []  # the CoM at the last three measured ticks [m]
 
@@ -281,15 +281,13 @@ class Controller:
             if role == "contact":
                 refs.gains[i] = contact_gain
         history = self._history
-        u_prev = self.posture.u_prev.copy()  # u_{k-1}, before this tick updates it
-        if measured is not None:  # c''_{k-1} as commanded: sensors are not differentiated twice
-            p, c_ddot = measured, (u_prev - self._u_older) / self.dt
-        elif k == 0:
+        if k == 0 and measured is None:
             p, c_ddot = self.kin.c[:2].copy(), np.zeros(3)
         else:
             a, b = history[max(len(history) - 3, 0)], history[max(len(history) - 2, 0)]
             p, c_ddot = self.meter.at(a, b, q)
-        self._u_older = u_prev
+            if measured is not None:
+                p = measured
         eps = np.zeros(2) if self.disturbance is None else self.disturbance.at(k * self.dt)
         com_ref = refs.com.copy()
         if measured is not None and self.lean_time_s > 0.0:
