@@ -199,6 +199,22 @@ def test_bad_arguments_raise_typed_errors(
         ctl.step(q[:-1])
 
 
+@pytest.mark.parametrize(
+    "forces, words",
+    [
+        ([1.0, np.nan], "nan at index 1"),
+        ([1.0], "shape (2,)"),
+        ("heavy", "an array of numbers"),
+    ],
+)
+def test_bad_foot_forces_raise_typed_errors(forces: object, words: str) -> None:
+    ctl = wbqp.Controller.from_task(TASKS / "stretch_arms.yaml", solver="fsem")
+    with pytest.raises(wbqp.ArgumentError) as info:
+        ctl.step(ctl.q0.copy(), foot_forces=forces)  # type: ignore[arg-type]
+    assert "foot_forces" in str(info.value) and words in str(info.value)
+    assert ctl.tick == 0
+
+
 def test_unknown_solver_and_the_end_of_the_task() -> None:
     with pytest.raises(wbqp.ArgumentError, match="fsem"):
         wbqp.Controller.from_task(TASKS / "stretch_arms.yaml", solver="nope")

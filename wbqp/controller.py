@@ -45,6 +45,7 @@ records as `tick_time`.
 from __future__ import annotations
 
 import math
+import reprlib
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -371,7 +372,13 @@ class Controller:
 
     @staticmethod
     def _check(x: FloatArray, name: str, n: int) -> FloatArray:
-        a = x if isinstance(x, np.ndarray) and x.dtype == np.float64 else np.asarray(x, float)
+        if isinstance(x, np.ndarray) and x.dtype == np.float64:
+            a = x
+        else:
+            try:
+                a = np.asarray(x, float)
+            except (TypeError, ValueError):
+                raise ArgumentError(name, reprlib.repr(x), "an array of numbers") from None
         if a.shape != (n,):
             raise ArgumentError(name, f"an array of shape {a.shape}", f"shape ({n},)")
         if not math.isfinite(a @ a) and not np.all(np.isfinite(a)):  # a @ a: the fast test
