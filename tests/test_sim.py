@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from tests.conftest import write_task
 from tests.oracles import pinocchio_zmp
 from wbqp.cli import main
 from wbqp.robot import load_robot
@@ -113,12 +114,6 @@ def test_the_nominal_posture_stands_still_for_5_s(physics: PhysicsModel) -> None
         meas = sim.advance(ctrl, ctrl, np.zeros(3), 0.005)
         worst = max(worst, float(np.linalg.norm(meas.com - start)))
     assert worst < 1e-3
-
-
-def write_task(tmp_path: Path, text: str) -> Path:
-    path = tmp_path / "task.yaml"
-    path.write_text(text)
-    return path
 
 
 REACH_1KHZ = """\

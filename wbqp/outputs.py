@@ -20,6 +20,8 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+
 from wbqp.errors import InputError, WbqpError
 
 STDOUT = "-"
@@ -91,6 +93,12 @@ def write_atomic(path: Path, write: Callable[[IO[bytes]], object]) -> None:
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+
+
+def write_arrays(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
+    """Named arrays as an npz at exactly `path`, written whole or not at all."""
+    savez: Any = np.savez  # numpy types its keywords as allow_pickle
+    write_atomic(path, lambda f: savez(f, **arrays))
 
 
 def _umask() -> int:

@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from wbqp.control.stability import exact_stable, iss_bounds, lyapunov_condition, omega_n
 from wbqp.errors import InputError
-from wbqp.outputs import write_atomic
+from wbqp.outputs import write_arrays
 from wbqp.robot import Robot, load_robot
 from wbqp.scenario import References, Scenario
 from wbqp.solvers import Solution
@@ -248,9 +248,7 @@ def run_arrays(rec: RunRecord, m: Measures) -> dict[str, np.ndarray]:
 
 def write_npz(path: Path, rec: RunRecord, m: Measures) -> None:
     """The run's arrays as an npz at exactly `path`, written whole or not at all."""
-    arrays = run_arrays(rec, m)
-    savez: Any = np.savez  # numpy types its keywords as allow_pickle
-    write_atomic(path, lambda f: savez(f, **arrays))
+    write_arrays(path, run_arrays(rec, m))
 
 
 def footprint_corners(rec: RunRecord) -> FloatArray:

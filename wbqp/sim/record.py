@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from wbqp.outputs import write_atomic
+from wbqp.outputs import write_arrays
 from wbqp.record import RunRecord, footprint_corners
 from wbqp.robot import Robot
 from wbqp.taskfile import TaskFile
@@ -261,6 +261,4 @@ def sim_arrays(rec: SimRecord, m: SimMeasures) -> dict[str, np.ndarray]:
 
 def write_sim_npz(path: Path, rec: SimRecord, m: SimMeasures) -> None:
     """The run's arrays as an npz at exactly `path`, written whole or not at all."""
-    arrays = sim_arrays(rec, m)
-    savez: Any = np.savez
-    write_atomic(path, lambda f: savez(f, **arrays))
+    write_arrays(path, sim_arrays(rec, m))
