@@ -213,16 +213,23 @@ def iss_summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
     }
 
 
-def run_arrays(rec: RunRecord, m: Measures) -> dict[str, np.ndarray]:
-    """The npz arrays of docs/run-output.md."""
-    T = len(rec.q)
-    robot = rec.robot
+def robot_arrays(robot: Robot) -> dict[str, np.ndarray]:
+    """What a run's or a sim's npz says of its robot (`read_run` finds it by these)."""
     return dict(
-        t=np.arange(T) * rec.scenario.dt,
-        q=m.q_full,
         joint_names=np.array(robot.full_joint_names),
         robot=np.array(robot.name),
         urdf=np.array(str(robot.urdf_path)),
+        robot_config=np.array(str(robot.file.resolve())),  # an addition
+    )
+
+
+def run_arrays(rec: RunRecord, m: Measures) -> dict[str, np.ndarray]:
+    """The npz arrays of docs/run-output.md."""
+    T = len(rec.q)
+    return dict(
+        t=np.arange(T) * rec.scenario.dt,
+        q=m.q_full,
+        **robot_arrays(rec.robot),
         com_ref=rec.com_ref,
         com=m.com,
         zmp_ref=rec.zmp_ref,
@@ -242,7 +249,6 @@ def run_arrays(rec: RunRecord, m: Measures) -> dict[str, np.ndarray]:
         eps=rec.eps,
         aborted=np.array(rec.aborted),
         abort_reason=np.array(rec.abort_reason),
-        robot_config=np.array(str(robot.file.resolve())),
     )
 
 

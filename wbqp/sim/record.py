@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.outputs import write_arrays
-from wbqp.record import RunRecord, footprint_corners
+from wbqp.record import RunRecord, footprint_corners, robot_arrays
 from wbqp.robot import Robot
 from wbqp.taskfile import TaskFile
 from wbqp.types import FEET, FloatArray
@@ -233,7 +233,6 @@ def sim_summary(rec: SimRecord, m: SimMeasures) -> dict[str, Any]:
 
 def sim_arrays(rec: SimRecord, m: SimMeasures) -> dict[str, np.ndarray]:
     """The npz arrays of docs/sim-output.md, with the additions `wbqp replay` reads."""
-    robot = rec.robot
     return dict(
         t=rec.t,
         q=rec.q,
@@ -244,9 +243,7 @@ def sim_arrays(rec: SimRecord, m: SimMeasures) -> dict[str, np.ndarray]:
         com_ref=rec.com_ref,
         foot_force=rec.foot_force,
         push=rec.push,
-        joint_names=np.array(robot.full_joint_names),
-        robot=np.array(robot.name),
-        urdf=np.array(str(robot.urdf_path)),
+        **robot_arrays(rec.robot),
         # additions (docs/physics.md)
         support=m.loaded,
         cop_margin=m.margin,
@@ -255,7 +252,6 @@ def sim_arrays(rec: SimRecord, m: SimMeasures) -> dict[str, np.ndarray]:
         physics_s=rec.physics_s,
         fell=np.array(rec.fell),
         fall_time_s=np.array(np.nan if rec.fall_time_s is None else rec.fall_time_s),
-        robot_config=np.array(str(robot.file.resolve())),
     )
 
 
