@@ -250,7 +250,7 @@ class Controller:
         self._fresh = False  # the kinematics hold the last q_next
         self._q_next = self.q0
         self.lean = np.zeros(2)  # the low-passed delta taken off c_d [m]
-        self._coms: list[FloatArray] = []  # the CoM at the last three measured ticks [m]
+        self._com_before: FloatArray | None = None  # the CoM at the last measured tick [m]
 
     def references(self, q: FloatArray) -> References:
         """The references of the next tick at configuration q, without stepping."""
@@ -290,19 +290,21 @@ class Controller:
             if measured is not None:
                 p = measured
         eps = np.zeros(2) if self.disturbance is None else self.disturbance.at(k * self.dt)
-        com_ref = refs.com.copy()
+        com_ref, other = refs.com.copy(), refs.foot_index
         if measured is not None and self.lean_time_s > 0.0:
-            self._lean(measured)
+            self._lean(measured, c_ddot)
             refs.com[:2] -= self.lean  # for this tick only: restored below
-        other = refs.foot_index
-        if forces is not None and other >= 0 and self.force_gain > 0.0:
+        pressing = forces is not None and other >= 0 and self.force_gain > 0.0
+        if pressing:
+            assert forces is not None
+            support_rate = refs.ref_twist[other, 2]
             refs.ref_twist[other, 2] += self._force_difference(refs, forces)
         start = time.perf_counter()
         q_next, sol = self._tick(self.kin, refs, p, c_ddot, eps)
         tick_s = kinematics_s + time.perf_counter() - start
         refs.com[:] = com_ref
-        if forces is not None and other >= 0 and self.force_gain > 0.0:
-            refs.ref_twist[other, 2] = 0.0  # a support foot's twist is zero
+        if pressing:
+            refs.ref_twist[other, 2] = support_rate
         self._k += 1
         self._fresh, self._q_next = True, q_next
         return Step(
@@ -333,17 +335,15 @@ class Controller:
         i = refs.foot_index
         return -self.force_gain * float(wanted[i] - forces[i])
 
-    def _lean(self, p: FloatArray) -> None:
+    def _lean(self, p: FloatArray, c_ddot: FloatArray) -> None:
         """The lean (module docstring) after measuring the CoP p: delta is p less the ZMP
-        of the measured CoM's own motion, c - c''/w_n^2 (c'' by central differences of the
-        CoM at the last three ticks), so that the controller's moves do not feed it."""
-        c = self.kin.c.copy()
-        self._coms = [*self._coms[-2:], c]
-        if len(self._coms) < 3:
+        of the measured CoM's own motion at the last tick, c - c'' c_z / g (c'' by central
+        differences of the last three measured q), so that the controller's moves do not
+        feed it."""
+        c, self._com_before = self._com_before, self.kin.c.copy()
+        if c is None:
             return
-        before, mid, now = self._coms
-        c_ddot = (now - 2.0 * mid + before) / self.dt**2
-        delta = p - (mid[:2] - c_ddot[:2] * mid[2] / GRAVITY)
+        delta = p - (c[:2] - c_ddot[:2] * c[2] / GRAVITY)
         self.lean += min(self.dt / self.lean_time_s, 1.0) * (delta - self.lean)
 
     def _measure(self, q: FloatArray) -> FloatArray:
