@@ -6,13 +6,13 @@ dt: 0.005
 # k_p 4: the ZMP feedback strong enough that the swing leg's momentum does not drag the
 # multibody ZMP off p_d (8.8 mm RMS kinematically, 19 mm with k_p 1); stable by the exact
 # condition 0 <= k_p < k_c, k_c dt < 2 (docs/stability.md), though past the Lyapunov
-# bound (38). On MuJoCo the CoP is then 26 mm RMS off p_d in closed loop, 45 mm with k_p 1
-# (docs/physics.md).
+# bound (38). On MuJoCo, at the timing of 0.7 s and 0.1 s, the CoP was then 26 mm RMS off
+# p_d in closed loop, 45 mm with k_p 1 (docs/physics.md).
 controller: {kp: 4.0, kc: 6.0}
 phases:
   - walk:
       distance: 0.6
       step_length: 0.15
       step_height: 0.04
-      single_support_time: 0.7
-      double_support_time: 0.1
+      single_support_time: 0.8   # 0.7 and 0.1 before the physics round: on MuJoCo the
+      double_support_time: 0.2   # closed loop then ran 25.7 mm RMS off p_d, now 22.4
