@@ -205,8 +205,11 @@ def test_a_hard_push_is_a_fall(tmp_path: Path) -> None:
 def test_wbqp_sim_writes_its_files_and_replays(tmp_path: Path) -> None:
     task = write_task(tmp_path, STAND_REACH.format(robot="g1"))
     out, summary = tmp_path / "sim.npz", tmp_path / "sim.json"
-    code = main(["sim", str(task), "--out", str(out), "--json", str(summary), "--quiet"])
-    assert code == 0
+    plots = tmp_path / "plots"
+    args = ["sim", str(task), "--out", str(out), "--json", str(summary), "--plots", str(plots)]
+    assert main([*args, "--quiet"]) == 0
+    for name in ("sim_cop.png", "sim_top_view.png", "sim_loads.png"):
+        assert (plots / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     s = json.loads(summary.read_text())
     keys = {
         "fell", "fall_time_s", "closed_loop", "solver", "cop_ref_error_rms_m",
