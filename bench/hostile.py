@@ -167,6 +167,25 @@ def cases() -> list[Case]:
         Case("replay no server", ["replay", "RUN", "--viz-url", "tcp://127.0.0.1:1"]),
         Case("solver nope", ["run", "TASK", "--solver", "nope"], HEAD + REACH % "[0,0,0]"),
         Case("json stdout", ["run", "TASK", "--json", "-"], HEAD + REACH % "[0.1,0,0]", (0,)),
+        # wbqp sim
+        Case("sim push nan", ["sim", "TASK", "--push", "nan,0@0.1:0.1"], HEAD + REACH % "[0,0,0]"),
+        Case("sim push late", ["sim", "TASK", "--push", "40,0@0.4:1"], HEAD + REACH % "[0,0,0]"),
+        Case("sim push huge", ["sim", "TASK", "--push", "1e9,0@0.1:0.1"], HEAD + REACH % "[0,0,0]"),
+        Case("sim step 0", ["sim", "TASK", "--timestep", "0"], HEAD + REACH % "[0,0,0]"),
+        Case("sim solver", ["sim", "TASK", "--solver", "nope"], HEAD + REACH % "[0,0,0]"),
+        Case(
+            "sim fall",
+            ["sim", "TASK", "--quiet", "--push", "0,3000@0.1:0.2", "--out", "OUT/s.npz"],
+            HEAD + REACH % "[0,0,0]",
+            (1,),
+        ),
+        Case(
+            "sim far reach",
+            ["sim", "TASK", "--quiet", "--out", "OUT/s.npz", "--json", "OUT/s.json"],
+            HEAD + REACH % "[0.6,0,0.3]",
+            (0, 1),
+        ),
+        Case("sim replay", ["replay", "TASK", "--html", "OUT/r.html"], b"PK\x03\x04" + bytes(64)),
     ]
     return c
 

@@ -32,6 +32,7 @@ from wbqp.controller import SOLVERS, Controller
 from wbqp.errors import ArgumentError
 from wbqp.robot import Robot
 from wbqp.run import run
+from wbqp.scenario import Scenario
 from wbqp.signals import raise_if_interrupted
 from wbqp.sim import DEFAULT_TIMESTEP_S
 from wbqp.sim.model import PhysicsModel
@@ -102,10 +103,10 @@ def simulate(
     if not (isinstance(timestep, float) and 0.0 < timestep <= min(0.001, dt / 2)):
         most = min(0.001, dt / 2)
         raise ArgumentError("--timestep", repr(timestep), f"a physics step in (0, {most:g}] s")
+    check_pushes(pushes, Scenario(task, robot).n_ticks * dt)  # before any work
     kinematic = run(task, robot, solver)  # the plan: open-loop targets, planned base
     plan_q = robot.to_full(kinematic.q)
     T = len(plan_q)
-    check_pushes(pushes, (T - 1) * dt)
     physics = PhysicsModel(robot, timestep)
     sim = Simulation(physics)
     ctl = Controller.of_task(task, robot, solver)
