@@ -3,10 +3,11 @@
 Before tick 0 the robot is put at the task's q0 and left SETTLE_S on its servos (the soles
 sink into the floor, the joints take their load). Then, each tick k of period dt:
 - closed loop (the default): the measurement is the simulator's configuration q (base pose
-  and joints) and, as the measured ZMP of Eq. (30), the centre of pressure of the contact
-  forces averaged over the last tick (wbqp.sim.physics); `Controller.step(q, zmp)` gives the
-  joint rates v, and the servo targets move on by v dt (the commands integrate the rates,
-  so a servo's static error is corrected by the tasks' feedback instead of sagging);
+  and joints), as the measured ZMP of Eq. (30) the centre of pressure of the contact
+  forces averaged over the last tick, and the soles' vertical forces for the foot force
+  control (wbqp.sim.physics); `Controller.step(q, zmp, foot_forces)` gives the joint rates
+  v, and the servo targets move on by v dt (the commands integrate the rates, so a servo's
+  static error is corrected by the tasks' feedback instead of sagging);
 - `--open-loop`: the servo targets are `wbqp run`'s configurations, tick by tick.
 In both the targets' rates are fed forward, and the physics runs the tick's steps with
 the targets interpolated linearly.
