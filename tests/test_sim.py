@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tests.conftest import write_task
+from tests.conftest import TASKS, write_task
 from tests.oracles import pinocchio_zmp
 from wbqp.cli import main
 from wbqp.robot import load_robot
@@ -261,3 +261,13 @@ def test_a_fall_exits_1_with_its_files(tmp_path: Path, capsys: pytest.CaptureFix
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "fell at t =" in err
     assert json.loads(summary.read_text())["fell"] is True and out.is_file()
+
+
+@pytest.mark.parametrize("closed_loop", [True, False], ids=["closed", "open"])
+@pytest.mark.parametrize("name", sorted(p.stem for p in TASKS.glob("*.yaml")))
+def test_every_shipped_task_stands(name: str, closed_loop: bool) -> None:
+    """The claim of docs/physics.md: every shipped task, Talos and G1, stands on MuJoCo in
+    closed and in open loop."""
+    task, robot = load_task(TASKS / f"{name}.yaml")
+    rec = simulate(task, robot, "qp", closed_loop)
+    assert not rec.fell, f"{name} fell at {rec.fall_time_s} s: {rec.fall_cause}"
