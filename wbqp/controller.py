@@ -61,6 +61,7 @@ from wbqp.control.stability import discrete_instability, omega_n
 from wbqp.errors import ArgumentError, ScenarioEndedError
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits, Limit, PositionLimit, VelocityLimit
+from wbqp.planning.walk import sole_centre
 from wbqp.robot import Robot
 from wbqp.scenario import GRAVITY, References, Scenario
 from wbqp.solvers import Solution, Solver
@@ -95,6 +96,19 @@ class Step:
     tick_s: float  # wall time of the kinematics and the tick [s]
     references: References = field(repr=False)  # valid until the next step (reused)
     solution: Solution = field(repr=False)
+
+
+def _check_number(
+    name: str, value: object, lo: float, hi: float, what: str, lo_open: bool = False
+) -> None:
+    """A real number (not a bool) in [lo, hi] ((lo, hi] if lo_open); else ArgumentError."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, float | int)
+        or not (lo < value <= hi if lo_open else lo <= value <= hi)
+    ):
+        bounds = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        raise ArgumentError(name, repr(value), f"{what} in {bounds}")
 
 
 def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
@@ -142,9 +156,6 @@ class Controller:
         self._source, self.gains, self.disturbance = source, gains, disturbance
         self.lean_time_s = lean_time_s
         self.force_gain = force_gain
-        self._sole_centres = [
-            np.array([0.5 * sum(s.x), 0.5 * sum(s.y), s.z]) for s in (robot.soles[f] for f in FEET)
-        ]
         self.kin = Kinematics(robot)
         self.meter = ZmpMeter(robot, dt)
         self.contacts = ContactKeeper(robot)
@@ -197,16 +208,9 @@ class Controller:
         """The controller of task objects (wbqp.tasks): their targets, set in code between
         steps, are each tick's references; `limits` bound the QP's joint rates;
         `lean_time_s` as in the module docstring."""
-        if isinstance(dt, bool) or not (isinstance(dt, float | int) and 0 < dt <= 0.1):
-            raise ArgumentError("dt", repr(dt), "a control period in (0, 0.1] s")
-        if isinstance(lean_time_s, bool) or not (
-            isinstance(lean_time_s, float | int) and 0 <= lean_time_s <= 3600
-        ):
-            raise ArgumentError("lean_time_s", repr(lean_time_s), "a time constant in [0, 3600] s")
-        if isinstance(force_gain, bool) or not (
-            isinstance(force_gain, float | int) and 0 <= force_gain <= 0.01
-        ):
-            raise ArgumentError("force_gain", repr(force_gain), "a gain in [0, 0.01] m/(s N)")
+        _check_number("dt", dt, 0.0, 0.1, "a control period [s]", lo_open=True)
+        _check_number("lean_time_s", lean_time_s, 0.0, 3600.0, "a time constant [s]")
+        _check_number("force_gain", force_gain, 0.0, 0.01, "a gain [m/(s N)]")
         stack = TaskStack(tasks, float(dt))
         com = stack.com or ComTask()
         if solver == "qp":
@@ -325,9 +329,7 @@ class Controller:
     def _force_difference(self, refs: References, forces: FloatArray) -> float:
         """The vertical velocity [m/s] of the support foot that is not the base limb which
         moves the load split towards the one p_d asks for (module docstring)."""
-        centres = [
-            self.kin.placement(foot).act(self._sole_centres[i]) for i, foot in enumerate(FEET)
-        ]
+        centres = [sole_centre(self.robot, foot, self.kin.placement(foot)) for foot in FEET]
         axis = centres[0][:2] - centres[1][:2]
         share = float(np.clip((refs.zmp - centres[1][:2]) @ axis / (axis @ axis), 0.0, 1.0))
         total = forces[0] + forces[1]
