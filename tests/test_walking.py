@@ -123,6 +123,34 @@ def test_swing_foot_lifts_off_and_lands_vertically() -> None:
     assert np.min(positions[1:][moving, 2]) > 0.99 * 16 * 0.1**2 * 0.9**2 * h  # z at s = 0.1
 
 
+def test_swing_tables_are_the_secants_of_their_poses(robot: Robot) -> None:
+    """Each row's twist is the secant over the next tick of the swing's own poses: the
+    position difference / dt and pinocchio's log3(R_next R^T) / dt, from a lift-off pose
+    turned and tilted off the footprint (a foot that landed where it did, on a robot)."""
+    config = WalkConfig(distance=0.3, step_length=0.15)
+    feet = start_feet(robot)
+    com = pin.centerOfMass(robot.model, robot.model.createData(), robot.q_nominal).copy()
+    plan = WalkPlan(config, robot, feet, com, "left_foot")  # type: ignore[arg-type]
+    dt = 0.005
+    plan.tabulate(dt)
+    j = next(i for i, seg in enumerate(plan.segments) if seg.swing is not None)
+    seg = plan.segments[j]
+    assert seg.swing is not None and seg.end is not None
+    start = feet[seg.swing]
+    lift_off = pin.SE3(pin.exp3(np.array([0.02, -0.01, 0.15])) @ start.rotation, start.translation)
+    table = plan.swing_table(j, lift_off)
+    taus = (table.first + np.arange(len(table.twists) + 1)) * dt - seg.t0
+    positions, rotations, _ = swing_path(lift_off, seg.end, taus, seg.duration, config.step_height)
+    assert np.allclose(table.positions, positions[:-1]) and np.allclose(
+        table.rotations, rotations[:-1]
+    )
+    for k, twist in enumerate(table.twists):
+        assert np.allclose(twist[:3], (positions[k + 1] - positions[k]) / dt, atol=1e-12)
+        w = pin.log3(rotations[k + 1] @ rotations[k].T) / dt
+        assert np.allclose(twist[3:], w, atol=1e-9)
+    assert np.abs(table.twists[:, 3:]).max() > 0.1  # the turn is there to be checked
+
+
 def walk_yaml(distance: float, step: float, height: float, ss: float, ds: float) -> str:
     return (
         f"distance: {distance}\n      step_length: {step}\n      step_height: {height}\n"
