@@ -1,7 +1,7 @@
 """The figures of docs/physics.md: every shipped task on MuJoCo, closed and open loop; a
 steady 40 N side push on the stretch arms, open loop, closed loop, and closed loop with the
-lean (controller.lean_time 0.5 s), with the CoP's RMS error over the whole run and over the
-push's last second; the largest 0.1 s side push survived (bisection to 10 N).
+lean (controller.lean_time 0.5 s), with the CoP's RMS error over the whole run, while the
+push lasts and over its last second; the largest 0.1 s side push survived (bisection to 10 N).
 
     python bench/physics_survey.py [--json FILE] [--tasks tasks/walk.yaml ...]
 """
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from wbqp.sim.loop import Push, simulate
-from wbqp.sim.record import SimMeasures, sim_summary
+from wbqp.sim.record import SimMeasures, SimRecord, sim_summary
 from wbqp.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -31,14 +31,19 @@ def one(path: Path, closed: bool, pushes: list[Push]) -> dict[str, Any]:
     task, robot = load_task(path)
     rec = simulate(task, robot, "qp", closed, pushes)
     s = sim_summary(rec, SimMeasures(rec))
-    if pushes:  # the CoP's RMS error over the last second of the first push
+    if pushes:  # the CoP's RMS error while the first push lasts, and over its last second
         push = pushes[0]
-        window = (rec.t >= push.at_s + push.duration_s - 1.0) & (
-            rec.t < push.at_s + push.duration_s
-        )
-        error = np.linalg.norm(rec.cop[window] - rec.zmp_ref[window], axis=1)
-        s["steady_cop_error_rms_m"] = float(np.sqrt(np.mean(error**2)))
+        end = push.at_s + push.duration_s
+        s["push_cop_error_rms_m"] = rms_error(rec, push.at_s, end)
+        s["steady_cop_error_rms_m"] = rms_error(rec, end - 1.0, end)
     return s
+
+
+def rms_error(rec: SimRecord, begin: float, end: float) -> float:
+    """The CoP's RMS distance to p_d over the ticks in [begin, end) [m]."""
+    window = (rec.t >= begin) & (rec.t < end)
+    error = np.linalg.norm(rec.cop[window] - rec.zmp_ref[window], axis=1)
+    return float(np.sqrt(np.mean(error**2)))
 
 
 def with_lean(path: Path, folder: Path, lean_time: float) -> Path:
@@ -98,7 +103,10 @@ def main() -> int:
             s = one(path, closed, steady)
             results["steady_push"][name] = s
             print(line(f"{PUSH_TASK.stem} + 40 N for 2 s ({name})", s), flush=True)
-            print(f"  RMS over the push's last second: {1e3 * s['steady_cop_error_rms_m']:.1f} mm")
+            print(
+                f"  RMS while the push lasts: {1e3 * s['push_cop_error_rms_m']:.1f} mm, "
+                f"over its last second: {1e3 * s['steady_cop_error_rms_m']:.1f} mm"
+            )
     for closed in (True, False):
         force = largest_push(closed)
         results["largest_push_n"]["closed" if closed else "open"] = force

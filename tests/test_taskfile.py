@@ -123,6 +123,18 @@ CASES = [
     ),
     ("inf kc", ("dt: 0.005", "dt: 0.005\ncontroller: {kc: .inf}"), "controller.kc", ["finite"]),
     (
+        "fractional filter passes",
+        ("dt: 0.005", "dt: 0.005\ncontroller: {dynamics_filter: 1.5}"),
+        "controller.dynamics_filter",
+        [],
+    ),
+    (
+        "too many filter passes",
+        ("dt: 0.005", "dt: 0.005\ncontroller: {dynamics_filter: 6}"),
+        "controller.dynamics_filter",
+        ["5"],
+    ),
+    (
         "inf disturbance",
         ("dt: 0.005", "dt: 0.005\ndisturbance: {amplitude: .inf}"),
         "disturbance.amplitude",

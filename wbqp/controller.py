@@ -68,7 +68,7 @@ from wbqp.solvers import Solution, Solver
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.hierarchy import damped_hierarchy
 from wbqp.solvers.qp import QpSolver
-from wbqp.taskfile import ControllerConfig, TaskFile, load_task
+from wbqp.taskfile import ControllerConfig, TaskFile, WalkPhase, load_task
 from wbqp.tasks import ComTask, PostureTask, Task, TaskStack
 from wbqp.tick import Tick, make_tick
 from wbqp.types import FEET, FloatArray
@@ -181,7 +181,7 @@ class Controller:
     ) -> Controller:
         """The controller of a loaded task file; `backend`, if given, is the solver object."""
         d = task.disturbance
-        return cls(
+        ctl = cls(
             robot,
             task.dt,
             lambda: Scenario(task, robot),
@@ -192,6 +192,9 @@ class Controller:
             task.controller.lean_time,
             task.controller.force_gain,
         )
+        for _ in range(task.controller.dynamics_filter):
+            ctl._filter_walks(task)
+        return ctl
 
     @classmethod
     def from_tasks(
@@ -325,6 +328,35 @@ class Controller:
             references=refs,
             solution=sol,
         )
+
+    def _filter_walks(self, task: TaskFile) -> None:
+        """One pass of the dynamics filter: the task run kinematically from q0 (fed its own
+        q_next), the multibody ZMP's departure from the LIPM over each walk phase, and from
+        the next reset on, the walks' CoM references corrected by it
+        (wbqp.planning.dynamics_filter). A run that breaks down leaves the references as
+        they were: the run proper reports why."""
+        self.reset()
+        scenario = self.scenario
+        assert isinstance(scenario, Scenario)
+        qs = [self.q0]
+        try:
+            for _ in range(scenario.n_ticks):
+                qs.append(self.step(qs[-1]).q_next)
+        except (ZeroDivisionError, ArgumentError):  # a singular kernel, a non-finite q
+            self.reset()
+            return
+        motion = np.array(qs)
+        walks = [i for i, phase in enumerate(scenario.phases) if isinstance(phase, WalkPhase)]
+        departures = {
+            i: self.meter.departure(
+                motion[scenario.phase_starts[i] : scenario.phase_starts[i + 1] + 1],
+                plan.lipm.c_z,
+            )
+            for i, plan in zip(walks, scenario.walks, strict=True)
+        }
+        robot = self.robot
+        self._source = lambda: Scenario(task, robot, departures)
+        self.reset()
 
     def _force_difference(self, refs: References, forces: FloatArray) -> float:
         """The vertical velocity [m/s] of the support foot that is not the base limb which

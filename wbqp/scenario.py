@@ -16,6 +16,7 @@ w_n = sqrt(g / c_d,z) in motion phases, planned in walks.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 
@@ -322,11 +323,21 @@ class WalkPhasePlan:
     """A walk phase: the plan is made from the robot as it is at the walk's start."""
 
     def __init__(
-        self, phase: WalkPhase, robot: Robot, kin: Kinematics, base_limb: LimbName, dt: float
+        self,
+        phase: WalkPhase,
+        robot: Robot,
+        kin: Kinematics,
+        base_limb: LimbName,
+        dt: float,
+        departure: FloatArray | None = None,
     ) -> None:
+        """`departure`: the ZMP's departure from the LIPM at the walk's ticks, measured on
+        an earlier run, for the dynamics filter (`WalkPlan.correct`)."""
         feet = {foot: pin.SE3(kin.placement(foot)) for foot in FEET}
         self.plan = WalkPlan(phase.walk, robot, feet, kin.c.copy(), base_limb)  # type: ignore[arg-type]
         self.plan.tabulate(dt)
+        if departure is not None:
+            self.plan.correct(departure)
         self.body = kin.R_o.copy()
         self.com_goal, _, _ = self.plan.lipm.com_at(self.plan.duration)
         self._swing: SwingTable | None = None  # the swing foot of the segment `at` began
@@ -386,8 +397,13 @@ class WalkPhasePlan:
 class Scenario:
     """Phase timing on the tick grid, and `References` at each tick."""
 
-    def __init__(self, task: TaskFile, robot: Robot) -> None:
+    def __init__(
+        self, task: TaskFile, robot: Robot, departures: Mapping[int, FloatArray] | None = None
+    ) -> None:
+        """`departures`: per walk phase index, the ZMP's departure from the LIPM at its ticks
+        (wbqp.zmp.ZmpMeter.departure of an earlier run), for the dynamics filter."""
         self.task = task
+        self.departures = dict(departures or {})
         self.robot = robot
         self.dt = task.dt
         self.phases: list[MotionPhase | WalkPhase] = list(task.phases)
@@ -419,7 +435,14 @@ class Scenario:
             if isinstance(phase, MotionPhase):
                 self._plan = MotionPlan(phase, kin)
             else:
-                self._plan = WalkPhasePlan(phase, self.robot, kin, self.task.base_limb, self.dt)
+                self._plan = WalkPhasePlan(
+                    phase,
+                    self.robot,
+                    kin,
+                    self.task.base_limb,
+                    self.dt,
+                    self.departures.get(index),
+                )
                 self.walks.append(self._plan.plan)
             self._plan_index = index
             self._span = int(self.phase_starts[index]), int(self.phase_starts[index + 1])

@@ -58,6 +58,10 @@ class ControllerConfig(StrictModel):
     # support foot that is not the base limb moves down at this rate per newton it carries
     # less than p_d asks for; wbqp.controller; 0: none) [m/(s N)]
     force_gain: Annotated[Real, within(0.0, 0.01)] = 3e-5
+    # addition: kinematic passes of the dynamics filter, which corrects the walks' CoM
+    # references for the multibody ZMP's departure from the LIPM
+    # (wbqp.planning.dynamics_filter; 0: none)
+    dynamics_filter: Annotated[int, Strict(), Field(ge=0, le=5)] = 0
 
 
 class LimitsConfig(StrictModel):

@@ -44,6 +44,19 @@ class ZmpMeter:
     def trajectory(self, qs: FloatArray) -> FloatArray:
         """ZMP (T, 2) of a configuration sequence; at rest before the first sample, at constant
         velocity after the last."""
+        return self._along(qs)[0]
+
+    def departure(self, qs: FloatArray, c_z: float) -> FloatArray:
+        """delta (T, 2) [m]: the multibody ZMP of a configuration sequence (`trajectory`) less
+        the linear inverted pendulum's, c - c'' c_z / g, at CoM height c_z [m]
+        (wbqp.planning.dynamics_filter)."""
+        p, c_ddot = self._along(qs)
+        data = self.model.createData()
+        c = np.array([pin.centerOfMass(self.model, data, q)[:2] for q in qs])
+        return np.asarray(p - (c - c_ddot[:, :2] * c_z / GRAVITY))
+
+    def _along(self, qs: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """ZMP (T, 2) and CoM acceleration (T, 3) along qs (`trajectory`'s padding)."""
         before = qs[0]
         after = (
             pin.integrate(self.model, qs[-1], pin.difference(self.model, qs[-2], qs[-1]))
@@ -51,9 +64,8 @@ class ZmpMeter:
             else qs[-1]
         )
         padded = [before, *qs, after]
-        return np.array(
-            [self.at(padded[k], padded[k + 1], padded[k + 2])[0] for k in range(len(qs))]
-        )
+        samples = [self.at(padded[k], padded[k + 1], padded[k + 2]) for k in range(len(qs))]
+        return np.array([p for p, _ in samples]), np.array([a for _, a in samples])
 
 
 @njit(cache=True, error_model="numpy")  # a robot in free fall (f_z + m g = 0): inf, not a raise

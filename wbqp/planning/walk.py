@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from wbqp.planning.dynamics_filter import com_offset
 from wbqp.planning.footsteps import plan_steps
 from wbqp.planning.lipm import LipmPlan, min_jerk_poly, plan_com
 from wbqp.robot import Robot
@@ -114,6 +115,18 @@ class WalkPlan:
             np.searchsorted(starts, np.arange(ticks) * dt, side="right") - 1, 0, len(starts) - 1
         )
         self.n_ticks = ticks - 1  # the last row is only the last secant's end
+
+    def correct(self, departure: FloatArray) -> None:
+        """The dynamics filter (wbqp.planning.dynamics_filter) on the tabulated CoM
+        references, for the ZMP departure (n, 2) [m] measured at the walk's ticks (rows past
+        the table are dropped, missing rows are zero); p_d is unchanged."""
+        delta = np.zeros((len(self.com), 2))
+        rows = min(len(delta), len(departure))
+        delta[:rows] = departure[:rows]
+        dc, rate, acceleration = com_offset(delta, self.dt, self.lipm.c_z)
+        self.com[:, :2] += dc
+        self.com_velocity[:, :2] += rate
+        self.com_acceleration[:, :2] += acceleration
 
     def swing_table(self, j: int, lift_off: pin.SE3) -> SwingTable:
         """The swing foot of segment j (which has one) from where it lifted off, at every
