@@ -21,7 +21,7 @@ from wbqp.outputs import write_arrays
 from wbqp.robot import Robot, load_robot
 from wbqp.scenario import References, Scenario
 from wbqp.solvers import Solution
-from wbqp.types import FEET, LIMBS, FloatArray
+from wbqp.types import FEET, LIMBS, FloatArray, IntArray
 from wbqp.zmp import ZmpMeter, signed_margin, support_polygon
 
 
@@ -39,6 +39,7 @@ class RunRecord:
     target_ref: FloatArray  # (T, 4, 3) target position per limb, NaN where none
     tick_time: FloatArray  # (T,) [s]
     eps: FloatArray  # (T, 2) disturbance on the CoM velocity [m/s]
+    active_bounds: IntArray  # (T,) joint bounds active in the solution that led to sample k
     failures: int = 0
     aborted: bool = False
     unmet: dict[str, float] = field(default_factory=dict)  # task -> largest residual seen
@@ -63,7 +64,8 @@ class RunRecord:
             }
 
     def record_solution(self, k: int, sol: Solution) -> None:
-        """What the solver said at tick k: failures, unmet tasks, active limits."""
+        """What the solver said at tick k: failures, unmet tasks, active limits (whose count
+        goes to sample k + 1, the configuration the tick led to)."""
         if not sol.ok:
             self.failures += 1
             self.failure = self.failure or f"tick {k}: {sol.message}"
@@ -73,6 +75,7 @@ class RunRecord:
         self.cascade_ticks += sol.cascade
         for joint in sol.active:
             self.active_limits[joint] = self.active_limits.get(joint, 0) + 1
+        self.active_bounds[k + 1] = len(sol.active)
 
     def abort(self, tick: int, cause: str) -> None:
         """Stop the run at `tick` for `cause`: the ticks before it are kept."""
@@ -235,6 +238,7 @@ def run_arrays(rec: RunRecord, m: Measures) -> dict[str, np.ndarray]:
         zmp_ref=rec.zmp_ref,
         zmp=m.zmp,
         tick_time=rec.tick_time,
+        active_bounds=rec.active_bounds,
         # additions (docs/run-output.md)
         support=rec.support,
         limb_names=np.array(LIMBS),

@@ -53,6 +53,7 @@ def run(
         target_ref=np.full((T, len(LIMBS), 3), np.nan),
         tick_time=np.zeros(T),
         eps=np.zeros((T, 2)),
+        active_bounds=np.zeros(T, dtype=np.int64),
     )
     q = ctl.q0
     rec.q[0] = q

@@ -1,0 +1,122 @@
+"""Joint bounds: the braking against its closed form near both stops, upper and lower bounds
+binding alone on real ticks (the compiled path and the Python path against the cascade),
+the mirrored right hand out of reach, and `active_bounds` in the run's npz."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wbqp.cli import main
+from wbqp.command import build_command
+from wbqp.controller import Controller
+from wbqp.limits import JointLimits
+from wbqp.robot import Robot
+from wbqp.solvers.qp import QpSolver
+from wbqp.taskfile import load_task
+
+from .conftest import write_task
+
+DT = 0.005
+A_MAX = 20.0  # PositionLimit's default braking [rad/s^2]
+
+FAR_RIGHT = """\
+name: far_right
+robot: talos
+dt: 0.005
+phases:
+  - duration: 1.5
+    support: double
+    targets:
+      - {limb: right_hand, offset: [0.55, 0.0, 0.1]}
+  - duration: 0.5
+    support: double
+"""
+
+
+@pytest.mark.parametrize("side", ["lower", "upper"])
+def test_braking_matches_its_closed_form_near_both_stops(talos: Robot, side: str) -> None:
+    """At distance d from a stop a joint may move towards it at min(v_max, d / dt,
+    sqrt(2 a_max d)): it then arrives decelerating at most a_max. Away from the stop the
+    bound is the other side's."""
+    limits = JointLimits(talos, braking=A_MAX)
+    q_min, q_max, v_max = limits.q_min, limits.q_max, limits.v_max
+    rng = np.random.default_rng(7 if side == "upper" else 8)
+    for d in np.concatenate([[0.0], np.logspace(-7, -1, 25)]):
+        q = talos.q_nominal.copy()
+        span = q_max - q_min
+        d_i = np.minimum(d * (1 + rng.random(len(span))), 0.4 * span)
+        q[7:] = q_max - d_i if side == "upper" else q_min + d_i
+        d_i = q_max - q[7:] if side == "upper" else q[7:] - q_min  # as rounded
+        lb, ub = limits.bounds(q, DT)
+        toward = np.minimum(v_max, np.minimum(d_i / DT, np.sqrt(2 * A_MAX * d_i)))
+        away_d = q[7:] - q_min if side == "upper" else q_max - q[7:]
+        away = np.minimum(v_max, np.minimum(away_d / DT, np.sqrt(2 * A_MAX * away_d)))
+        bound, other = (ub, -lb) if side == "upper" else (-lb, ub)
+        np.testing.assert_allclose(bound, toward, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(other, away, rtol=1e-12, atol=1e-15)
+        braking = np.divide(bound**2, 2 * d_i, out=np.zeros_like(d_i), where=d_i > 0)
+        assert np.all(braking <= A_MAX * (1 + 1e-9))
+
+
+def a_tick(robot: Robot, path: Path, tick: int) -> tuple[QpSolver, object, object]:
+    """The kinematics and command of a real tick of a task file, and a QP solver."""
+    task, _ = load_task(path)
+    ctl = Controller.of_task(task, robot, "qp")
+    q = ctl.q0
+    for _ in range(tick):
+        q = ctl.step(q).q_next
+    refs = ctl.references(q)
+    cmd = build_command(refs, ctl.kin, np.array([0.01, -0.005, 0.0]))
+    solver = ctl.solver
+    assert isinstance(solver, QpSolver)
+    return solver, ctl.kin, cmd
+
+
+@pytest.mark.parametrize("side", ["lower", "upper"])
+def test_bounds_binding_alone_give_the_cascade(talos: Robot, tmp_path: Path, side: str) -> None:
+    """Bounds of one side only, tightened under the unbounded solution on a few joints: the
+    compiled path (`finish`) and the Python path (`resolve`) both leave the shortcut and give
+    the cascade's rates (to 1e-6), never past a bound; the shortcut's rates clipped would be
+    farther off."""
+    solver, kin, cmd = a_tick(talos, write_task(tmp_path, FAR_RIGHT), 60)
+    n = talos.model.nv - 6
+    wide = np.full(n, 100.0)
+    free = solver.finish(kin, cmd, -wide, wide).v[6:]  # type: ignore[arg-type]
+    joints = np.argsort(-np.abs(free))[:3]
+    lb, ub = -wide.copy(), wide.copy()
+    if side == "upper":
+        ub[joints] = free[joints] - 0.2 * np.abs(free[joints]) - 1e-3
+    else:
+        lb[joints] = free[joints] + 0.2 * np.abs(free[joints]) + 1e-3
+    cascade = QpSolver(talos, unconstrained_first=False).resolve(kin, cmd, lb, ub).v[6:]  # type: ignore[arg-type]
+    for x in (
+        solver.finish(kin, cmd, lb, ub).v[6:],  # type: ignore[arg-type]
+        solver.resolve(kin, cmd, lb, ub).v[6:],  # type: ignore[arg-type]
+    ):
+        assert np.all(x <= ub + 1e-9) and np.all(x >= lb - 1e-9)
+        np.testing.assert_allclose(x, cascade, atol=1e-6)
+    assert np.max(np.abs(np.clip(free, lb, ub) - cascade)) > 1e-4  # the test has teeth
+
+
+def test_the_right_hand_out_of_reach_keeps_its_limits_and_counts_its_bounds(
+    tmp_path: Path,
+) -> None:
+    """The mirrored out-of-reach task: no joint past its range or its speed, the hand's
+    target reported unmet, and `active_bounds` per tick in the npz, 0 at index 0, summing to
+    the summary's `active_limits`."""
+    npz, js = tmp_path / "r.npz", tmp_path / "r.json"
+    path = write_task(tmp_path, FAR_RIGHT)
+    assert main(["run", str(path), "--out", str(npz), "--json", str(js), "--quiet"]) == 0
+    s = json.loads(js.read_text())
+    d = np.load(npz)
+    assert s["max_joint_limit_violation_rad"] <= 1e-9
+    assert s["max_velocity_ratio"] <= 1.0 + 1e-9
+    assert "target right_hand" in s["unmet_tasks"]
+    active = d["active_bounds"]
+    assert active.shape == d["t"].shape and active.dtype.kind == "i"
+    assert active[0] == 0 and np.count_nonzero(active) > 20
+    assert active.sum() == sum(s["active_limits"].values())
