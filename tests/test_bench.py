@@ -5,8 +5,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from wbqp.bench import check, stats, time_floor, time_placo, time_planning, time_wbqp
-from wbqp.taskfile import load_task
+import pytest
+
+from wbqp.bench import (
+    WARMUP,
+    check,
+    split_stats,
+    stats,
+    time_floor,
+    time_placo,
+    time_planning,
+    time_wbqp,
+)
+from wbqp.taskfile import TaskFile, load_task
 
 from .conftest import write_task
 
@@ -22,11 +33,21 @@ phases:
 """
 
 
+def task_ticks(task: TaskFile) -> int:
+    return sum(round(phase.duration / task.dt) for phase in task.phases)  # type: ignore[union-attr]
+
+
 def test_bench_pieces_time_and_check(tmp_path: Path) -> None:
     task, robot = load_task(write_task(tmp_path, SHORT))
     for solver in ("qp", "fsem"):
         figures, problems = time_wbqp(task, robot, solver, 1)
-        assert set(figures) == {"tick_us_median", "tick_us_p95"} and figures["tick_us_median"] > 0
+        assert figures["tick_us_median"] > 0 and figures["tick_us_p95"] > 0
+        if solver == "qp":  # the ticks after the warm-up, split by active bounds
+            free, active = figures["bounds_free"], figures["bounds_active"]
+            assert free["ticks"] + active["ticks"] == task_ticks(task) - WARMUP
+            for part in (free, active):
+                if part["ticks"]:
+                    assert part["tick_us_median"] <= part["tick_us_p99"] <= part["tick_us_max"]
         assert problems == []
     figures, problems = time_placo(task, robot, 1)
     assert figures["tick_us_median"] > 0 and problems == []
@@ -41,3 +62,14 @@ def test_check_names_what_a_timed_run_broke() -> None:
     broken = {"failures": 2, "max_support_drift_m": 1e-3, "max_joint_limit_violation_rad": 1e-3}
     assert len(check(broken, "qp")) == 3 and len(check(broken, "fsem")) == 2
     assert stats(__import__("numpy").ones(50) * 1e-5)["tick_us_median"] == 10.0
+
+
+def test_split_stats_part_the_ticks_by_active_bounds() -> None:
+    import numpy as np
+
+    ticks = np.concatenate([np.full(WARMUP, 1.0), np.full(30, 2e-5), np.full(10, 5e-4)])
+    active = np.concatenate([np.zeros(WARMUP + 30, dtype=int), np.full(10, 3)])
+    parts = split_stats(ticks, active)
+    assert parts["bounds_free"]["ticks"] == 30 and parts["bounds_active"]["ticks"] == 10
+    assert parts["bounds_free"]["tick_us_max"] == pytest.approx(20.0)
+    assert parts["bounds_active"]["tick_us_median"] == pytest.approx(500.0)

@@ -52,6 +52,8 @@ def stacks(tasks_dir: Path) -> list[Stack]:
         Stack("talos_single_support_reach", tasks_dir / "single_support_reach.yaml"),
         Stack("g1_stretch_arms", tasks_dir / "g1_stretch_arms.yaml"),
         Stack("talos_walk", tasks_dir / "walk.yaml"),
+        Stack("talos_hands_out_of_reach", tasks_dir / "hands_out_of_reach.yaml"),  # bounds bind
+        Stack("talos_deep_squat", tasks_dir / "deep_squat.yaml"),  # bounds bind
     ]
 
 
@@ -60,7 +62,24 @@ def stats(ticks_s: np.ndarray) -> dict[str, float]:
     return {"tick_us_median": float(np.median(us)), "tick_us_p95": float(np.percentile(us, 95))}
 
 
-def best(runs: list[dict[str, float]]) -> dict[str, float]:
+def split_stats(ticks_s: np.ndarray, active: np.ndarray) -> dict[str, dict[str, float | int]]:
+    """The ticks after the warm-up, split by whether a joint bound is active in their
+    solution: count, median, p95, p99 and max [us] of each part (empty parts: count 0)."""
+    us, bound = np.asarray(ticks_s[WARMUP:]) * 1e6, np.asarray(active[WARMUP:]) > 0
+    parts: dict[str, dict[str, float | int]] = {}
+    for name, part in (("bounds_free", us[~bound]), ("bounds_active", us[bound])):
+        parts[name] = {"ticks": len(part)}
+        if len(part):
+            parts[name] |= {
+                "tick_us_median": float(np.median(part)),
+                "tick_us_p95": float(np.percentile(part, 95)),
+                "tick_us_p99": float(np.percentile(part, 99)),
+                "tick_us_max": float(part.max()),
+            }
+    return parts
+
+
+def best(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return min(runs, key=lambda r: r["tick_us_median"])
 
 
@@ -78,7 +97,7 @@ def check(s: dict[str, Any], solver: str) -> list[str]:
 
 def time_wbqp(
     task: TaskFile, robot: Robot, solver: str, repeats: int, **qp: Any
-) -> tuple[dict[str, float], list[str]]:
+) -> tuple[dict[str, Any], list[str]]:
     results, problems = [], []
     for _ in range(repeats):
         if solver == "qp":
@@ -95,7 +114,10 @@ def time_wbqp(
             )
         else:
             rec = run(task, robot, solver)
-        results.append(stats(rec.tick_time[1:]))
+        timed: dict[str, Any] = stats(rec.tick_time[1:])
+        if solver == "qp":
+            timed |= split_stats(rec.tick_time[1:], rec.active_bounds[1:])
+        results.append(timed)
         problems = check(summary(rec, Measures(rec)), solver)
     return best(results), problems
 
