@@ -263,11 +263,17 @@ def test_a_fall_exits_1_with_its_files(tmp_path: Path, capsys: pytest.CaptureFix
     assert json.loads(summary.read_text())["fell"] is True and out.is_file()
 
 
+OPEN_LOOP_FALLS = {"walk_g1"}  # crouched for the closed loop's accuracy (docs/physics.md)
+
+
 @pytest.mark.parametrize("closed_loop", [True, False], ids=["closed", "open"])
 @pytest.mark.parametrize("name", sorted(p.stem for p in TASKS.glob("*.yaml")))
 def test_every_shipped_task_stands(name: str, closed_loop: bool) -> None:
     """The claim of docs/physics.md: every shipped task, Talos and G1, stands on MuJoCo in
-    closed and in open loop."""
+    closed loop, and in open loop all but the G1 walk, which falls there."""
     task, robot = load_task(TASKS / f"{name}.yaml")
     rec = simulate(task, robot, "qp", closed_loop)
+    if not closed_loop and name in OPEN_LOOP_FALLS:
+        assert rec.fell, f"{name} stands open loop: update docs/physics.md"
+        return
     assert not rec.fell, f"{name} fell at {rec.fall_time_s} s: {rec.fall_cause}"
