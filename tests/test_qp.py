@@ -81,16 +81,24 @@ class Both:
 
 
 @pytest.mark.parametrize("robot_name", ["talos", "g1"])
-@pytest.mark.parametrize("shortcut", [True, False], ids=["shortcut", "cascade"])
-def test_qp_equals_fsem_on_a_square_task(tmp_path: Path, robot_name: str, shortcut: bool) -> None:
+@pytest.mark.parametrize(
+    "shortcut, backend",
+    [(True, "active-set"), (False, "active-set"), (False, "daqp")],
+    ids=["shortcut", "active-set", "cascade"],
+)
+def test_qp_equals_fsem_on_a_square_task(
+    tmp_path: Path, robot_name: str, shortcut: bool, backend: str
+) -> None:
     """Only the CoM, the body and the feet move, the hands are held: no redundancy, no active
-    limit. The QP's rates are FSEM's at every tick."""
+    limit. The QP's rates are FSEM's at every tick: by the shortcut, by the active set run on
+    every tick, by the cascade run on every tick."""
     task, robot = load_task(write_task(tmp_path, SQUARE.format(robot=robot_name)))
-    both = Both(robot, "qp", unconstrained_first=shortcut)
+    both = Both(robot, "qp", unconstrained_first=shortcut, backend=backend)
     rec = run(task, robot, "qp", solver=both)
-    assert rec.failures == 0 and rec.cascade_ticks == (0 if shortcut else len(rec.q) - 1)
-    assert both.rate_gap < (1e-8 if shortcut else 1e-6)
-    assert both.task_gap < (1e-9 if shortcut else 1e-7)
+    cascade = not shortcut and backend != "active-set"
+    assert rec.failures == 0 and rec.cascade_ticks == (len(rec.q) - 1 if cascade else 0)
+    assert both.rate_gap < (1e-6 if cascade else 1e-8)
+    assert both.task_gap < (1e-7 if cascade else 1e-9)
 
 
 def test_with_redundancy_both_meet_every_task() -> None:
@@ -129,12 +137,12 @@ def test_unreachable_target_keeps_limits_contacts_and_balance(
 def test_priority_balance_at_solver_precision_while_the_hand_takes_the_rest(
     far_run: tuple[dict[str, object], RunRecord],
 ) -> None:
-    """Over every tick (the compiled path's and the cascade's): only the hand's target is
-    ever unmet (residual over 1e-7), on many ticks, and the cascade ran on some."""
+    """Over every tick (the shortcut's and the active set's): only the hand's target is
+    ever unmet (residual over 1e-7), on many ticks, and bounds bound on some."""
     _, rec = far_run
     assert set(rec.unmet) == {"target left_hand"}
     assert rec.unmet_ticks["target left_hand"] > 50
-    assert rec.cascade_ticks > 0
+    assert np.count_nonzero(rec.active_bounds) > 20 and rec.cascade_ticks == 0
 
 
 def test_unreachable_task_exits_0_and_names_what_was_not_met(
@@ -172,7 +180,7 @@ def _problems(robot: Robot) -> list[tuple[object, ...]]:
             problems.append((levels, damping, lb.copy(), ub.copy()))
             return super()._cascade(levels, damping, lb, ub)
 
-    run(task, robot, "qp", solver=Capture(robot))
+    run(task, robot, "qp", solver=Capture(robot, backend="daqp"))
     return problems[::6]
 
 

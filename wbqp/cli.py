@@ -242,7 +242,8 @@ def show(
 )
 @click.option(
     "--qp-backend",
-    help="daqp (default), proxsuite or another qpsolvers solver (overrides qp.backend)",
+    help="active-set (default), or the cascade on daqp, proxsuite or another qpsolvers solver "
+    "(overrides qp.backend)",
 )
 @click.option("--out", "out_path", type=click.Path(path_type=Path), help="write the run (npz)")
 @json_option("write the summary (JSON; - for stdout)")

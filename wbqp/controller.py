@@ -63,8 +63,10 @@ from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits, Limit, PositionLimit, VelocityLimit
 from wbqp.planning.walk import sole_centre
 from wbqp.robot import Robot
+from wbqp.roles import N_SLOTS
 from wbqp.scenario import GRAVITY, References, Scenario
 from wbqp.solvers import Solution, Solver
+from wbqp.solvers.active_set import bounded_hierarchy
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.hierarchy import damped_hierarchy
 from wbqp.solvers.qp import QpSolver
@@ -204,7 +206,7 @@ class Controller:
         dt: float,
         solver: str = "qp",
         limits: Sequence[Limit] = (PositionLimit(), VelocityLimit()),
-        qp_backend: str = "daqp",
+        qp_backend: str = "active-set",
         lean_time_s: float = 0.0,
         force_gain: float = FORCE_GAIN,
     ) -> Controller:
@@ -434,6 +436,9 @@ class Controller:
             cmd = build_command(refs, kin, np.zeros(3))
             solver.finish(kin, cmd, lb, ub)
             solver.resolve(kin, cmd, lb, ub)
+            A, b, _, _, index = solver.stack(kin, cmd)  # the active set's kernels
+            tight = np.full(A.shape[1], 1e-3)
+            bounded_hierarchy(A, b, index[:N_SLOTS], np.zeros(A.shape[1]), -tight, tight)
             n = len(lb)  # and the damped hierarchy's SVD, which loads LAPACK on its first call
             damped_hierarchy(np.eye(1, n), np.zeros(1), np.ones(4, dtype=np.int64), np.zeros(n))
         if isinstance(scenario, TaskStack):

@@ -22,7 +22,7 @@ from wbqp.robot import Robot
 from wbqp.scenario import Scenario
 from wbqp.signals import raise_if_interrupted
 from wbqp.solvers import Solver
-from wbqp.solvers.backends import available_backends
+from wbqp.solvers.backends import qp_backends
 from wbqp.taskfile import TaskFile, load_task
 from wbqp.types import LIMBS
 
@@ -98,8 +98,8 @@ def run_task(
     file's): the record, its measures, and the summary of docs/run-output.md."""
     task, robot = load_task(path)
     if qp_backend is not None:
-        if qp_backend not in available_backends():
-            choices = ", ".join(available_backends())
+        if qp_backend not in qp_backends():
+            choices = ", ".join(qp_backends())
             raise InputError(None, "--qp-backend", repr(qp_backend), f"one of {choices}")
         task = task.model_copy(update={"qp": task.qp.model_copy(update={"backend": qp_backend})})
     rec = run(task, robot, solver, progress)

@@ -72,7 +72,8 @@ class LimitsConfig(StrictModel):
 class QpConfig(StrictModel):
     """Addition: the QP resolution (docs/qp.md)."""
 
-    backend: Annotated[str, Strict()] = "daqp"  # daqp | proxsuite | another qpsolvers solver
+    # active-set (wbqp's exact solver) | the cascade on daqp, proxsuite or another solver
+    backend: Annotated[str, Strict()] = "active-set"
     posture_gain: Gain = 1.0  # pull towards the nominal posture, lowest level [1/s]
     unconstrained_first: Flag = True  # exact shortcut when no limit would be crossed
     warm_start: Flag = False  # proxsuite: start from the previous tick's result
@@ -253,11 +254,11 @@ def check_gains(task: TaskFile, robot: Robot, path: Path) -> None:
 def check_against_robot(task: TaskFile, robot: Robot, path: Path) -> None:
     """Names, support/target conflicts and reach, which need the robot's URDF."""
     full = robot.full_model
-    from wbqp.solvers.backends import available_backends
+    from wbqp.solvers.backends import qp_backends
 
-    if task.qp.backend not in available_backends():
+    if task.qp.backend not in qp_backends():
         raise TaskFileError(
-            path, "qp.backend", repr(task.qp.backend), f"one of {', '.join(available_backends())}"
+            path, "qp.backend", repr(task.qp.backend), f"one of {', '.join(qp_backends())}"
         )
     joints = [full.names[j] for j in range(2, full.njoints)]
     for i, name in enumerate(task.lock_joints):

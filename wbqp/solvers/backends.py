@@ -140,8 +140,18 @@ class QpsolversBackend:
         return None if x is None or not np.all(np.isfinite(x)) else np.asarray(x)
 
 
+ACTIVE_SET = "active-set"  # the QP's own exact solver (wbqp.solvers.active_set), the default
+CASCADE_FALLBACK = "daqp"  # the backend of the cascade when the active set does not settle
+
+
 def available_backends() -> list[str]:
+    """The cascade's QP backends."""
     return ["proxsuite", *sorted(qpsolvers.available_solvers)]
+
+
+def qp_backends() -> list[str]:
+    """What `qp.backend` takes: the active set, or the cascade on one of its backends."""
+    return [ACTIVE_SET, *available_backends()]
 
 
 def make_backend(name: str, warm_start: bool = False) -> Backend:

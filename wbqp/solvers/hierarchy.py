@@ -181,12 +181,20 @@ def qp_resolution(
     if not bounded_velocity(x, lb, ub, B, c1, v):
         return v, OUTSIDE, residuals
     if not exact:  # the one projection meets every task by construction
-        error = mv(A, x) - b
-        for slot in range(N_SLOTS):
-            for row in range(index[N_SLOTS + 2 * slot], index[N_SLOTS + 1 + 2 * slot]):
-                residuals[slot] += error[row] * error[row]
-            residuals[slot] = np.sqrt(residuals[slot])
+        residuals = slot_residuals(A, b, x, index)
     return v, INSIDE, residuals
+
+
+@njit(cache=True)
+def slot_residuals(A: np.ndarray, b: np.ndarray, x: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Each task slot's residual norm ||A_slot x - b_slot|| on the stack of `qp_stack`."""
+    error = mv(A, x) - b
+    residuals = np.zeros(N_SLOTS)
+    for slot in range(N_SLOTS):
+        for row in range(index[N_SLOTS + 2 * slot], index[N_SLOTS + 1 + 2 * slot]):
+            residuals[slot] += error[row] * error[row]
+        residuals[slot] = np.sqrt(residuals[slot])
+    return residuals
 
 
 @njit(cache=True)

@@ -35,8 +35,9 @@ from wbqp.limits import JointLimits
 from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS, SLOT_BODY, SLOT_COM, SLOT_STILL
 from wbqp.solvers import Solution
-from wbqp.solvers.backends import Backend, make_backend
-from wbqp.solvers.hierarchy import INSIDE, RANK_TOL, qp_resolution, qp_stack
+from wbqp.solvers.active_set import SETTLED, bounded_hierarchy
+from wbqp.solvers.backends import ACTIVE_SET, CASCADE_FALLBACK, Backend, make_backend
+from wbqp.solvers.hierarchy import INSIDE, RANK_TOL, qp_resolution, qp_stack, slot_residuals
 from wbqp.types import LIMBS, FloatArray, IntArray
 
 MET = 1e-7  # a level whose residual norm is below this is met exactly
@@ -113,7 +114,7 @@ class QpSolver:
     def __init__(
         self,
         robot: Robot,
-        backend: str = "daqp",
+        backend: str = ACTIVE_SET,
         position_limits: bool = True,
         velocity_limits: bool = True,
         posture_gain: float = 1.0,
@@ -122,9 +123,14 @@ class QpSolver:
         regularization: float = 1e-10,
         limits: JointLimits | None = None,
     ) -> None:
-        """`limits` replaces the position and velocity switches when given."""
+        """`backend`: ACTIVE_SET (wbqp.solvers.active_set; the cascade on CASCADE_FALLBACK
+        where it does not settle) or the cascade's QP backend; `limits` replaces the position
+        and velocity switches when given."""
         self.robot = robot
-        self.backend: Backend = make_backend(backend, warm_start)
+        self.active_set = backend == ACTIVE_SET
+        self.backend: Backend = make_backend(
+            CASCADE_FALLBACK if self.active_set else backend, warm_start
+        )
         self.limits = limits or JointLimits(robot, position_limits, velocity_limits)
         self.posture_gain = posture_gain
         self.unconstrained_first = unconstrained_first
@@ -138,15 +144,25 @@ class QpSolver:
 
     def finish(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
         """The tick within the bounds [lb, ub]: the hierarchy without them (compiled), else
-        the cascade."""
+        the active set (compiled) or the cascade."""
+        x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
         if self.unconstrained_first:  # the hierarchy without bounds is inside them: done
-            x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
             v, status, residuals = self.resolution(kin, cmd, x_posture, lb, ub)
             if status == INSIDE:
                 return Solution(
                     v,
                     unmet=unmet_tasks(residuals, cmd.roles),
                     active=self.limits.active(v[6:], lb, ub),
+                )
+        if self.active_set:
+            A, b, B, c1, index = self.stack(kin, cmd)
+            x, _, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub)
+            if settled == SETTLED:
+                residuals = slot_residuals(A, b, x, index)
+                return Solution(
+                    np.concatenate([B @ x[c1 - 6], x]),
+                    unmet=unmet_tasks(residuals, cmd.roles),
+                    active=self.limits.active(x, lb, ub),
                 )
         return self.resolve(kin, cmd, lb, ub)
 

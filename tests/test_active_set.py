@@ -1,0 +1,151 @@
+"""The active set (wbqp.solvers.active_set) against the reference cascade (proxsuite at
+1e-10, and daqp) on random hierarchies and on ticks recorded from the shipped tasks where
+bounds bind: every level's residual to 1e-6, no bound crossed by more than 1e-9."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wbqp.controller import Controller
+from wbqp.roles import N_SLOTS
+from wbqp.solvers.active_set import SETTLED, bounded_hierarchy
+from wbqp.solvers.backends import make_backend
+from wbqp.solvers.hierarchy import INSIDE, damped_hierarchy
+from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
+from wbqp.taskfile import load_task
+
+from .conftest import TASKS
+
+Problem = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+class Reference:
+    """The cascade of QpSolver on a backend (proxsuite at 1e-10, or daqp), on levels given
+    as arrays."""
+
+    def __init__(self, backend: str = "proxsuite") -> None:
+        self.backend = make_backend(backend)
+        self.regularization = 0.0
+
+    def levels(self, A: np.ndarray, b: np.ndarray, ends: np.ndarray, xp: np.ndarray) -> list[Level]:
+        out, start = [], 0
+        for end in ends:
+            if end > start:
+                out.append(Level(f"level {len(out)}", A[start:end], b[start:end]))
+            start = int(end)
+        return [*out, Level("posture", np.eye(A.shape[1]), xp)]
+
+    def solve(self, problem: Problem) -> tuple[np.ndarray | None, list[Level], list[float]]:
+        A, b, ends, xp, lb, ub = problem
+        levels = self.levels(A, b, ends, xp)
+        damping = lexicographic_lstsq(levels, A.shape[1])[1]
+        return QpSolver._cascade(self, levels, damping, lb, ub), levels, damping  # type: ignore[arg-type]
+
+
+def random_problem(rng: np.random.Generator) -> Problem:
+    """Up to four levels of 1-7 rows on 4-13 rates, feasible or not (more rows than the
+    rates left), sometimes rank-deficient (a repeated row), bounds around the unbounded
+    solution, sometimes one exactly at it (degenerate)."""
+    n = int(rng.integers(4, 14))
+    sizes = rng.integers(1, 8, size=int(rng.integers(1, 5)))
+    A = rng.normal(size=(int(sizes.sum()), n))
+    if rng.random() < 0.3:
+        A[-1] = A[0]
+    b = rng.normal(size=len(A))
+    ends = np.cumsum(sizes).astype(np.int64)
+    xp = 0.3 * rng.normal(size=n)
+    free = damped_hierarchy(A, b, ends, xp)
+    width = rng.uniform(0.1, 1.0, n)
+    centre = free + 0.5 * rng.normal(size=n)
+    lb, ub = centre - width, centre + width
+    if rng.random() < 0.3:
+        i = int(rng.integers(n))
+        ub[i] = free[i]
+        lb[i] = min(lb[i], free[i] - 0.1)
+    return A, b, ends, xp, lb, ub
+
+
+def lexicographically_no_worse(x: np.ndarray, reference: np.ndarray, levels: list[Level]) -> bool:
+    """Level by level from the top: x's residual equals the reference's r to 1e-6 (1 + r)
+    until, if ever, it is smaller by over 1e-9 (the reference is short of that level's
+    optimum, which is unique, and the levels below are no longer comparable)."""
+    for level in levels:
+        theirs = np.linalg.norm(level.A @ reference - level.b)
+        gap = np.linalg.norm(level.A @ x - level.b) - theirs
+        if gap < -1e-9:
+            return True
+        if gap > 1e-6 * (1.0 + theirs):
+            return False
+    return True
+
+
+def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray) -> None:
+    """x within the bounds to 1e-9, and lexicographically no worse than the cascade on
+    proxsuite (1e-10) and on daqp: every level's residual equal to 1e-6, unless a backend
+    left a level above short of its optimum (proxsuite by its tolerance, 2e-8, which frees
+    the levels below by up to 1e-5; daqp on some near-degenerate ticks)."""
+    _, _, _, _, lb, ub = problem
+    assert np.all(x >= lb - 1e-9) and np.all(x <= ub + 1e-9)
+    compared = 0
+    for backend in ("proxsuite", "daqp"):
+        reference, levels, _ = Reference(backend).solve(problem)
+        if reference is not None:
+            assert lexicographically_no_worse(x, reference, levels), backend
+            compared += 1
+    assert compared
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
+    """Random problems whose levels need no damping (damped ones are near-singular: their
+    optimum is ill-conditioned and the backends disagree among themselves)."""
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for _ in range(150):
+        problem = random_problem(rng)
+        reference, _, damping = Reference().solve(problem)
+        if any(damping) or reference is None:
+            continue
+        x, _, status = bounded_hierarchy(*problem)
+        assert status == SETTLED
+        assert_equal_to_the_cascade(problem, x)
+        checked += 1
+    assert checked > 100
+
+
+def recorded(path: Path) -> list[Problem]:
+    """The problems of every tick of a task file where the shortcut left the bounds."""
+    task, robot = load_task(path)
+    ctl = Controller.of_task(task, robot, "qp")
+    solver = ctl.solver
+    assert isinstance(solver, QpSolver)
+    problems: list[Problem] = []
+    finish = solver.finish
+
+    def capture(kin, cmd, lb, ub):  # type: ignore[no-untyped-def]
+        A, b, _, _, index = solver.stack(kin, cmd)
+        xp = solver.posture_gain * (solver.q_nominal - kin.q[7:])
+        if solver.resolution(kin, cmd, xp, lb, ub)[1] != INSIDE:
+            problems.append((A, b, index[:N_SLOTS].copy(), xp, lb.copy(), ub.copy()))
+        return finish(kin, cmd, lb, ub)
+
+    solver.finish = capture  # type: ignore[method-assign]
+    q = ctl.q0
+    for _ in range(ctl.n_ticks or 0):
+        q = ctl.step(q).q_next
+    return problems
+
+
+@pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
+def test_recorded_ticks_equal_the_cascade(name: str) -> None:
+    problems = recorded(TASKS / f"{name}.yaml")
+    assert len(problems) > 20
+    for problem in problems[::3]:
+        x, side, status = bounded_hierarchy(*problem)
+        assert status == SETTLED
+        assert_equal_to_the_cascade(problem, x)
+        _, _, _, _, lb, ub = problem
+        assert np.all(x[side < 0] == lb[side < 0]) and np.all(x[side > 0] == ub[side > 0])

@@ -1,0 +1,174 @@
+"""The strict-priority hierarchy with bounds on the joint rates, exact and compiled: the
+cascade of wbqp.solvers.qp, each level solved by a primal active set on the bounds inside
+the nullspace of the levels above.
+
+Level k minimises ||A_k x - b_k||^2 + lambda_k^2 ||x - x_{k-1}||^2 (lambda_k the damping of
+wbqp.solvers.hierarchy, zero away from singularities) with the levels above held at what
+they achieved and lb <= x <= ub; the posture level x = x_posture is last. With Z_k an
+orthonormal basis of the directions the levels above leave free (the nullspace chain of
+`damped_hierarchy`), the level moves x within Z_k, from x_{k-1}, which is feasible:
+
+  1. with W the rates held on a bound, D = the directions of Z_k that keep them there
+     (Z_k times the nullspace of Z_k's rows W); the step p = D y, y the damped least-squares
+     solution of A_k D y = b_k - A_k x;
+  2. a step that would cross the bound of a free rate is cut there, and that rate joins W;
+  3. at the optimum on D, the multipliers of the held rates solve Z_k[W]^T mu = Z_k^T g
+     (g the level's gradient): a held rate whose multiplier has the wrong sign (mu_i < 0 on
+     a lower bound, > 0 on an upper) leaves W, the largest first; none: the level is done.
+
+Each level's objective falls at every step, so the search ends; W passes from level to
+level. A search that exceeds MAX_ITERATIONS steps on a level says so (NOT_SETTLED) and the
+caller runs the cascade on a QP backend instead.
+
+No warm start from the previous tick: every level steps from x = 0 (or the nearest bound),
+as the cascade's levels do (their regularisation picks the least-norm optimum). Started
+from the previous tick's bounds instead, a damped level (near a singularity, where the
+damping pulls towards the level above's solution) comes out elsewhere: 1.5 rad/s apart on
+a tick of tasks/hands_out_of_reach.yaml.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from wbqp.kernels.linalg import mv, singular_damping
+from wbqp.solvers.hierarchy import RANK_TOL
+
+SETTLED, NOT_SETTLED = 0, 1  # bounded_hierarchy's status
+MAX_ITERATIONS = 100  # steps on one level
+MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
+
+
+@njit(cache=True)
+def _nullspace(M: np.ndarray, rows: int) -> np.ndarray:
+    """An orthonormal basis (columns) of the nullspace of M (rows x d), by its SVD."""
+    d = M.shape[1]
+    if rows == 0:
+        return np.eye(d)
+    _, s, Vt = np.linalg.svd(M)
+    rank = 0
+    for value in s:
+        if value > RANK_TOL * max(1.0, s[0]):
+            rank += 1
+    return np.ascontiguousarray(Vt[rank:].T)
+
+
+@njit(cache=True)
+def _damped_step(M: np.ndarray, r: np.ndarray, lam2: float, y0: np.ndarray) -> np.ndarray:
+    """y minimising ||M y - r||^2 + lam2 ||y + y0||^2 (least norm where lam2 = 0), by the
+    SVD of M."""
+    _, s, Vt = np.linalg.svd(M)
+    rank = 0
+    for value in s:
+        if value > RANK_TOL * max(1.0, s[0]):
+            rank += 1
+    coef = mv(Vt, mv(np.ascontiguousarray(M.T), r) - lam2 * y0)
+    y = np.zeros(M.shape[1])
+    for i in range(len(coef)):
+        sigma2 = s[i] * s[i] if i < rank else 0.0
+        if sigma2 + lam2 > 0.0:
+            y += Vt[i] * (coef[i] / (sigma2 + lam2))
+    return y
+
+
+@njit(cache=True)
+def _level(
+    Ak: np.ndarray,
+    bk: np.ndarray,
+    lam2: float,
+    x: np.ndarray,
+    Z: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    side: np.ndarray,
+) -> bool:
+    """Steps 1-3 of the module docstring on one level: x and side updated in place; whether
+    the level settled."""
+    n = len(x)
+    start = x.copy()
+    for _ in range(MAX_ITERATIONS):
+        held = np.flatnonzero(side != 0)
+        ZW = np.ascontiguousarray(Z[held, :])
+        D = Z @ _nullspace(ZW, len(held))
+        if D.shape[1] > 0:  # step 1, damped towards the level's start as the cascade is
+            M = np.ascontiguousarray(Ak @ D)
+            y0 = mv(np.ascontiguousarray(D.T), x - start)
+            p = mv(D, _damped_step(M, bk - mv(Ak, x), lam2, y0))
+            alpha, block, to = 1.0, -1, 0  # step 2
+            for i in range(n):
+                if side[i] == 0 and p[i] < 0.0 and x[i] + p[i] < lb[i]:
+                    a = (lb[i] - x[i]) / p[i]
+                    if a < alpha:
+                        alpha, block, to = a, i, -1
+                elif side[i] == 0 and p[i] > 0.0 and x[i] + p[i] > ub[i]:
+                    a = (ub[i] - x[i]) / p[i]
+                    if a < alpha:
+                        alpha, block, to = a, i, 1
+            x += max(alpha, 0.0) * p
+            if block >= 0:
+                side[block] = to
+            for i in range(n):  # the held rates exactly on their bounds (D's rows are ~1e-17)
+                if side[i] != 0:
+                    x[i] = lb[i] if side[i] < 0 else ub[i]
+            if block >= 0:
+                continue
+        if len(held) == 0:
+            return True
+        g = mv(np.ascontiguousarray(Ak.T), mv(Ak, x) - bk) + lam2 * (x - start)  # step 3
+        mu = np.linalg.lstsq(np.ascontiguousarray(ZW.T), mv(np.ascontiguousarray(Z.T), g))[0]
+        tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
+        worst, most = -1, tol
+        for j in range(len(held)):
+            i = held[j]
+            if lb[i] < ub[i] and side[i] * mu[j] > most:
+                worst, most = i, side[i] * mu[j]
+        if worst < 0:
+            return True
+        side[worst] = 0
+    return False
+
+
+@njit(cache=True)
+def bounded_hierarchy(
+    A: np.ndarray,
+    b: np.ndarray,
+    ends: np.ndarray,
+    x_posture: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The levels A[ends[k-1]:ends[k]] x = b, then x = x_posture, in strict priority within
+    lb <= x <= ub (module docstring). Returns x, the side of each rate at the optimum (-1 on
+    its lower bound, +1 on its upper, 0 free) and the status."""
+    n = A.shape[1]
+    x = np.zeros(n)
+    side = np.zeros(n, dtype=np.int64)
+    for i in range(n):  # from 0, or the nearest bound: every level's step is from there
+        x[i] = min(max(0.0, lb[i]), ub[i])
+        side[i] = -1 if x[i] == lb[i] and lb[i] > 0.0 else 1 if x[i] == ub[i] and ub[i] < 0.0 else 0
+    Z = np.eye(n)
+    start = 0
+    status = SETTLED
+    for k in range(len(ends) + 1):
+        end = ends[k] if k < len(ends) else start + n
+        if end == start or Z.shape[1] == 0:
+            continue
+        if k < len(ends):
+            Ak, bk = np.ascontiguousarray(A[start:end]), b[start:end]
+        else:
+            Ak, bk = np.eye(n), x_posture
+        start = end
+        M = np.ascontiguousarray(Ak @ Z)
+        _, s, Vt = np.linalg.svd(M)
+        rank = 0
+        for value in s:
+            if value > RANK_TOL * max(1.0, s[0]):
+                rank += 1
+        lam2 = singular_damping(s[rank - 1]) if rank else 0.0
+        if not _level(Ak, bk, lam2, x, Z, lb, ub, side):
+            status = NOT_SETTLED
+        Z = Z @ np.ascontiguousarray(Vt[rank:].T)
+    for i in range(n):
+        x[i] = min(max(x[i], lb[i]), ub[i])
+    return x, side, status
