@@ -28,6 +28,7 @@ def singular_damping(s_min: float) -> float:
 
 
 SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
+RANK_TOL_QR = 1e-9  # relative pivot under which `nullspace_qr` calls a matrix rank-deficient
 
 
 FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/inf assumptions)
@@ -192,3 +193,52 @@ def lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
             x[k] -= M[k, j] * x[j]
         x[k] /= M[k, k]
     return x
+
+
+@njit(cache=True, fastmath=FAST)
+def nullspace_qr(B: np.ndarray) -> tuple[np.ndarray, bool]:
+    """An orthonormal basis (d x (d - m) columns) of the nullspace of B (m x d, m <= d) by
+    Householder reflections of B^T, and whether B has full row rank (a pivot over RANK_TOL
+    relative; otherwise the basis is not that nullspace's and the caller uses an SVD)."""
+    m, d = B.shape
+    C = np.ascontiguousarray(B.T).copy()  # d x m, reduced to R in place
+    Q = np.eye(d)
+    v = np.zeros(d)
+    pivots = np.zeros(m)
+    for j in range(m):
+        norm = 0.0
+        for i in range(j, d):
+            norm += C[i, j] * C[i, j]
+        norm = np.sqrt(norm)
+        alpha = -norm if C[j, j] >= 0.0 else norm
+        pivots[j] = abs(alpha)
+        if norm == 0.0:
+            continue
+        vnorm2 = 0.0
+        for i in range(j, d):
+            v[i] = C[i, j]
+        v[j] -= alpha
+        for i in range(j, d):
+            vnorm2 += v[i] * v[i]
+        if vnorm2 == 0.0:
+            continue
+        for c in range(j, m):  # C <- (I - 2 v v^T / |v|^2) C
+            t = 0.0
+            for i in range(j, d):
+                t += v[i] * C[i, c]
+            t *= 2.0 / vnorm2
+            for i in range(j, d):
+                C[i, c] -= t * v[i]
+        for r in range(d):  # Q <- Q (I - 2 v v^T / |v|^2)
+            t = 0.0
+            for i in range(j, d):
+                t += Q[r, i] * v[i]
+            t *= 2.0 / vnorm2
+            for i in range(j, d):
+                Q[r, i] -= t * v[i]
+    largest = pivots.max() if m else 0.0
+    full = True
+    for j in range(m):
+        if pivots[j] <= RANK_TOL_QR * max(1.0, largest):
+            full = False
+    return np.ascontiguousarray(Q[:, m:]), full

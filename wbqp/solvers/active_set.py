@@ -32,39 +32,110 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from wbqp.kernels.linalg import mv, singular_damping
+from wbqp.kernels.linalg import (
+    SIGMA2,
+    cholesky_into,
+    cholesky_solve_into,
+    gram,
+    mv,
+    nullspace_qr,
+    singular_damping,
+)
 from wbqp.solvers.hierarchy import RANK_TOL
 
 SETTLED, NOT_SETTLED = 0, 1  # bounded_hierarchy's status
 MAX_ITERATIONS = 100  # steps on one level
 MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
+PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: use the SVD
 
 
 @njit(cache=True)
-def _nullspace(M: np.ndarray, rows: int) -> np.ndarray:
-    """An orthonormal basis (columns) of the nullspace of M (rows x d), by its SVD."""
-    d = M.shape[1]
-    if rows == 0:
-        return np.eye(d)
-    _, s, Vt = np.linalg.svd(M)
+def _rank(s: np.ndarray) -> int:
+    """The number of singular values s (descending) over RANK_TOL relative."""
     rank = 0
     for value in s:
         if value > RANK_TOL * max(1.0, s[0]):
             rank += 1
-    return np.ascontiguousarray(Vt[rank:].T)
+    return rank
 
 
 @njit(cache=True)
-def _damped_step(M: np.ndarray, r: np.ndarray, lam2: float, y0: np.ndarray) -> np.ndarray:
-    """y minimising ||M y - r||^2 + lam2 ||y + y0||^2 (least norm where lam2 = 0), by the
-    SVD of M."""
+def _cholesky(G: np.ndarray, shift: float) -> tuple[np.ndarray, bool]:
+    """The Cholesky factor of G + shift I, and whether it is well defined (every pivot^2
+    over PIVOT_TOL of the largest diagonal entry)."""
+    L = np.zeros(G.shape)
+    if not cholesky_into(G, shift, L):
+        return L, False
+    scale = 0.0
+    for j in range(G.shape[0]):
+        scale = max(scale, G[j, j] + shift)
+    for j in range(G.shape[0]):
+        if L[j, j] * L[j, j] <= PIVOT_TOL * scale:
+            return L, False
+    return L, True
+
+
+@njit(cache=True)
+def _solve(L: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    z = rhs.reshape(-1, 1).copy()
+    cholesky_solve_into(L, z)
+    return z[:, 0]
+
+
+@njit(cache=True)
+def _nullspace(M: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (columns) of the nullspace of M: Householder reflections when M
+    has full row rank, else its SVD."""
+    if M.shape[0] == 0:
+        return np.eye(M.shape[1])
+    if M.shape[0] <= M.shape[1]:
+        N, full = nullspace_qr(M)
+        if full:
+            return N
     _, s, Vt = np.linalg.svd(M)
-    rank = 0
-    for value in s:
-        if value > RANK_TOL * max(1.0, s[0]):
-            rank += 1
-    coef = mv(Vt, mv(np.ascontiguousarray(M.T), r) - lam2 * y0)
-    y = np.zeros(M.shape[1])
+    return np.ascontiguousarray(Vt[_rank(s) :].T)
+
+
+@njit(cache=True)
+def _damping(M: np.ndarray) -> tuple[float, np.ndarray]:
+    """The level's damping lambda^2 (`damped_hierarchy`'s: singular_damping of the smallest
+    nonzero singular value of M = A_k Z) and the nullspace of M, what the level leaves
+    free."""
+    m, d = M.shape
+    if 0 < m <= d:
+        N, full = nullspace_qr(M)
+        if full:
+            G = gram(M)
+            L = np.zeros((m, m))
+            if cholesky_into(G, -SIGMA2, L):
+                return 0.0, N
+            return singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0))), N
+    _, s, Vt = np.linalg.svd(M)
+    rank = _rank(s)
+    return (singular_damping(s[rank - 1]) if rank else 0.0), np.ascontiguousarray(Vt[rank:].T)
+
+
+@njit(cache=True)
+def _step(M: np.ndarray, r: np.ndarray, lam2: float, y0: np.ndarray) -> np.ndarray:
+    """y minimising ||M y - r||^2 + lam2 ||y + y0||^2 (least norm where lam2 = 0): by a
+    Cholesky factorisation (of M M^T, or of M^T M + lam2 I) where it is well defined, else by
+    the SVD of M."""
+    m, d = M.shape
+    if d == 0 or m == 0:
+        return -y0 if lam2 > 0.0 else np.zeros(d)
+    Mt = np.ascontiguousarray(M.T)
+    if lam2 == 0.0 and m <= d:
+        L, ok = _cholesky(gram(M), 0.0)
+        if ok:
+            return mv(Mt, _solve(L, r))
+    else:
+        L, ok = _cholesky(gram(Mt), lam2)
+        if ok:
+            return _solve(L, mv(Mt, r) - lam2 * y0)
+    _, s, Vt = np.linalg.svd(M)
+    rank = _rank(s)
+    coef = mv(Vt, mv(Mt, r) - lam2 * y0)
+    y = np.zeros(d)
     for i in range(len(coef)):
         sigma2 = s[i] * s[i] if i < rank else 0.0
         if sigma2 + lam2 > 0.0:
@@ -82,19 +153,24 @@ def _level(
     lb: np.ndarray,
     ub: np.ndarray,
     side: np.ndarray,
+    posture: bool,
 ) -> bool:
     """Steps 1-3 of the module docstring on one level: x and side updated in place; whether
-    the level settled."""
+    the level settled. `posture`: A_k = I (the step is then D D^T r: D is orthonormal and
+    the level undamped)."""
     n = len(x)
     start = x.copy()
     for _ in range(MAX_ITERATIONS):
         held = np.flatnonzero(side != 0)
         ZW = np.ascontiguousarray(Z[held, :])
-        D = Z @ _nullspace(ZW, len(held))
+        D = np.ascontiguousarray(Z @ _nullspace(ZW)) if len(held) else Z
         if D.shape[1] > 0:  # step 1, damped towards the level's start as the cascade is
-            M = np.ascontiguousarray(Ak @ D)
-            y0 = mv(np.ascontiguousarray(D.T), x - start)
-            p = mv(D, _damped_step(M, bk - mv(Ak, x), lam2, y0))
+            Dt = np.ascontiguousarray(D.T)
+            if posture:
+                p = mv(D, mv(Dt, bk - x))
+            else:
+                M = np.ascontiguousarray(Ak @ D)
+                p = mv(D, _step(M, bk - mv(Ak, x), lam2, mv(Dt, x - start)))
             alpha, block, to = 1.0, -1, 0  # step 2
             for i in range(n):
                 if side[i] == 0 and p[i] < 0.0 and x[i] + p[i] < lb[i]:
@@ -115,7 +191,10 @@ def _level(
                 continue
         if len(held) == 0:
             return True
-        g = mv(np.ascontiguousarray(Ak.T), mv(Ak, x) - bk) + lam2 * (x - start)  # step 3
+        if posture:  # step 3
+            g = x - bk
+        else:
+            g = mv(np.ascontiguousarray(Ak.T), mv(Ak, x) - bk) + lam2 * (x - start)
         mu = np.linalg.lstsq(np.ascontiguousarray(ZW.T), mv(np.ascontiguousarray(Z.T), g))[0]
         tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
         worst, most = -1, tol
@@ -150,25 +229,17 @@ def bounded_hierarchy(
     Z = np.eye(n)
     start = 0
     status = SETTLED
-    for k in range(len(ends) + 1):
-        end = ends[k] if k < len(ends) else start + n
+    for end in ends:
         if end == start or Z.shape[1] == 0:
             continue
-        if k < len(ends):
-            Ak, bk = np.ascontiguousarray(A[start:end]), b[start:end]
-        else:
-            Ak, bk = np.eye(n), x_posture
+        Ak, bk = np.ascontiguousarray(A[start:end]), b[start:end]
         start = end
-        M = np.ascontiguousarray(Ak @ Z)
-        _, s, Vt = np.linalg.svd(M)
-        rank = 0
-        for value in s:
-            if value > RANK_TOL * max(1.0, s[0]):
-                rank += 1
-        lam2 = singular_damping(s[rank - 1]) if rank else 0.0
-        if not _level(Ak, bk, lam2, x, Z, lb, ub, side):
+        lam2, N = _damping(np.ascontiguousarray(Ak @ Z))
+        if not _level(Ak, bk, lam2, x, Z, lb, ub, side, False):
             status = NOT_SETTLED
-        Z = Z @ np.ascontiguousarray(Vt[rank:].T)
+        Z = np.ascontiguousarray(Z @ N)
+    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True):
+        status = NOT_SETTLED  # the posture level: A = I, undamped, the last
     for i in range(n):
         x[i] = min(max(x[i], lb[i]), ub[i])
     return x, side, status
