@@ -117,11 +117,11 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
 
 
 def recorded(path: Path) -> list[Problem]:
-    """The problems of every tick of a task file where the shortcut left the bounds."""
+    """The problems of every tick of a task file where the shortcut left the bounds (run on
+    the cascade, so that each such tick reaches `QpSolver.finish` in Python)."""
     task, robot = load_task(path)
-    ctl = Controller.of_task(task, robot, "qp")
-    solver = ctl.solver
-    assert isinstance(solver, QpSolver)
+    solver = QpSolver(robot, backend="daqp")
+    ctl = Controller.of_task(task, robot, "qp", backend=solver)
     problems: list[Problem] = []
     finish = solver.finish
 

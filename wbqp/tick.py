@@ -4,16 +4,18 @@ In order, each step the kernel of its own module:
   1. u by the posture law, Eq. (30) (`wbqp.control.posture.posture_law`), plus the
      disturbance of Eq. (27);
   2. the Command's feedback twists (`wbqp.command.command_twists`, see wbqp.command);
-  3. the resolution: FSEM (`wbqp.solvers.fsem.fsem_rates`) or the QP's hierarchy without bounds as
-     one projection, kept when it applies and is inside the joint bounds
-     (`wbqp.limits.joint_bounds`, `wbqp.solvers.hierarchy.qp_equality_solution`);
+  3. the resolution: FSEM (`wbqp.solvers.fsem.fsem_rates`) or the QP: the hierarchy without
+     bounds as one projection (`wbqp.solvers.hierarchy.qp_equality_solution`), kept where
+     it applies and is inside the joint bounds (`wbqp.limits.joint_bounds`), else the
+     active set (`wbqp.solvers.active_set.bounded_hierarchy`: damped near singularities as
+     the hierarchy without bounds is, and the same as it where no bound binds);
   4. q (+) v dt with the contacts held (`wbqp.contacts.advance`);
   5. the kinematics at the new configuration, for the next tick (`wbqp.tree`).
 It is the same sequence as the Python path (PostureController, build_command,
 Solver.solve, ContactKeeper.step) in one call instead of a dozen, which at these sizes is
-most of the time of a tick. Otherwise (near a singularity, or when the bounds bind) it stops
-after step 2 and `QpSolver.finish` ends the tick: the damped hierarchy, compiled, then the
-cascade if that leaves the bounds. Keeping those out of this kernel keeps it lean.
+most of the time of a tick. Where the QP runs the cascade instead (a cascade `qp.backend`,
+or an active set that did not settle), the kernel stops after step 2 and
+`QpSolver.finish` ends the tick in Python.
 """
 
 from __future__ import annotations
@@ -31,27 +33,36 @@ from wbqp.kernels.record import Record
 from wbqp.kinematics import Kinematics
 from wbqp.limits import joint_bounds
 from wbqp.robot import Robot
+from wbqp.roles import N_SLOTS
 from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
+from wbqp.solvers.active_set import SETTLED, bounded_hierarchy
 from wbqp.solvers.fsem import FsemSolver, fsem_rates
-from wbqp.solvers.hierarchy import bounded_velocity, qp_equality_solution, qp_stack
-from wbqp.solvers.qp import QpSolver
+from wbqp.solvers.hierarchy import (
+    bounded_velocity,
+    qp_equality_solution,
+    qp_stack,
+    slot_residuals,
+)
+from wbqp.solvers.qp import QpSolver, unmet_tasks
 from wbqp.tree import tree_kinematics
 from wbqp.types import LIMBS, FloatArray
 
-DONE, NON_FINITE, CASCADE = 0, 1, 2  # what `compiled_tick` reports
+DONE, NON_FINITE, CASCADE, SOLVED = 0, 1, 2, 3  # what `compiled_tick` reports (SOLVED: done
+# by the active set, with the task residuals in k.residuals)
 CONSTANTS = (
     # the kinematics (wbqp.kinematics.Kinematics' arrays, updated in place)
     *("oR", "op", "oa", "positions", "rotations", "Jf", "c", "Jcom"),
     # the posture controller: gains, period, state u_{k-1}, c_{k-1}
     *("kp", "kc", "dt", "u_prev", "c_prev"),
     # the resolution: which one, the limbs' columns, posture and joint limits (full model)
-    *("qp", "shortcut", "cols", "ncols", "posture_gain", "q_nominal", "q_min", "q_max"),
+    *("qp", "shortcut", "active_set", "cols", "ncols", "posture_gain", "q_nominal"),
+    *("q_min", "q_max"),
     *("v_max", "position_limits", "velocity_limits", "braking"),
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
-    *("v", "u", "twists", "w_d", "bounds"),
+    *("v", "u", "twists", "w_d", "bounds", "residuals"),
 )
 
 
@@ -80,7 +91,8 @@ def compiled_tick(
     """The module docstring's steps, then the kinematics at q_next (`tree_kinematics`, into
     k.oR ... k.Jcom, which held those at q). `r` is the tick's references
     (`wbqp.scenario.PackedReferences`), `k` a `TickConstants` (CONSTANTS). Returns
-    (status, q_next) and fills k.v, k.u (u + eps), k.twists, k.w_d and k.bounds (lb; ub);
+    (status, q_next) and fills k.v, k.u (u + eps), k.twists, k.w_d, k.bounds (lb; ub) and,
+    on SOLVED, k.residuals (each task slot's);
     the controller's state k.u_prev, k.c_prev is updated in place. r.indices holds the base
     limb and the other support foot (-1: none), k.q_min/k.q_max the full model's. On CASCADE
     the kinematics are left at q."""
@@ -117,6 +129,7 @@ def compiled_tick(
         MAX_FEEDBACK[0],
         MAX_FEEDBACK[1],
     )
+    status = DONE
     if k.qp:
         k.bounds[0], k.bounds[1] = joint_bounds(
             q[7:],
@@ -128,10 +141,10 @@ def compiled_tick(
             k.velocity_limits,
             k.braking,
         )
-        if not k.shortcut:
+        if not k.shortcut and not k.active_set:
             return CASCADE, q
         x_posture = k.posture_gain * (k.q_nominal - q[7:])
-        A, b, B, c1, _ = qp_stack(
+        A, b, B, c1, index = qp_stack(
             k.Jf,
             k.Jcom,
             k.positions,
@@ -145,9 +158,20 @@ def compiled_tick(
             k.u,
             k.w_d,
         )
-        x, exact = qp_equality_solution(A, b, x_posture)
-        if not exact or not bounded_velocity(x, k.bounds[0], k.bounds[1], B, c1, k.v):
-            return CASCADE, q  # near a singularity, or the bounds bind: Python finishes
+        lb, ub = k.bounds[0], k.bounds[1]
+        solved = False
+        if k.shortcut:
+            x, exact = qp_equality_solution(A, b, x_posture)
+            solved = exact and bounded_velocity(x, lb, ub, B, c1, k.v)
+        if not solved:  # near a singularity (damped, level by level), or the bounds bind
+            if not k.active_set:
+                return CASCADE, q
+            x, _, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub)
+            if settled != SETTLED:
+                return CASCADE, q
+            bounded_velocity(x, lb, ub, B, c1, k.v)
+            status = SOLVED
+            k.residuals[:] = slot_residuals(A, b, x, index)
     else:
         k.v[:] = fsem_rates(
             k.Jf,
@@ -164,7 +188,7 @@ def compiled_tick(
             k.u,
             k.w_d,
         )
-    result = DONE
+    result = status
     if not np.all(np.isfinite(k.v)):
         result = NON_FINITE
         k.v[:] = 0.0  # the robot holds still for this tick
@@ -268,14 +292,15 @@ class CompiledTick(Tick):
             lim = self.qp.limits
             limits: tuple[Any, ...] = (lim.v_max, lim.position, lim.velocity, lim.braking)
             posture: tuple[Any, ...] = (self.qp.posture_gain, self.qp.q_nominal)
-            shortcut = self.qp.unconstrained_first
+            shortcut, active_set = self.qp.unconstrained_first, self.qp.active_set
         else:
             limits = (np.full(nj, np.inf), False, False, 0.0)
             posture = (0.0, np.zeros(nj))
-            shortcut = False
+            shortcut = active_set = False
         self._solver_args: tuple[Any, ...] = (
             self.qp is not None,
             shortcut,
+            active_set,
             robot.limb_cols,
             robot.limb_ncols,
             *posture,
@@ -288,6 +313,7 @@ class CompiledTick(Tick):
         self.twists = np.zeros((len(LIMBS), 6))
         self.w_d = np.zeros(3)
         self.bounds = np.zeros((2, nj))
+        self.residuals = np.zeros(N_SLOTS)
         self._kin: Kinematics | None = None
         self._constants: TickConstants | None = None
 
@@ -303,7 +329,7 @@ class CompiledTick(Tick):
             *(ctl.kp, ctl.kc, ctl.dt, ctl.u_prev, ctl.c_prev),
             *self._solver_args,
             *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
-            *(self.v, self.u, self.twists, self.w_d, self.bounds),
+            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals),
         )
 
     def __call__(
@@ -340,7 +366,12 @@ class CompiledTick(Tick):
             )
             return self.advance(kin, refs, qp.finish(kin, cmd, lb, ub))
         kin.q = q_next
-        return q_next, Solution(self.v, active=qp.limits.active(self.v[6:], lb, ub))
+        active = qp.limits.active(self.v[6:], lb, ub)
+        if status == SOLVED:
+            return q_next, Solution(
+                self.v, unmet=unmet_tasks(self.residuals, refs.roles), active=active
+            )
+        return q_next, Solution(self.v, active=active)
 
 
 def make_tick(
