@@ -120,3 +120,60 @@ def test_the_right_hand_out_of_reach_keeps_its_limits_and_counts_its_bounds(
     assert active.shape == d["t"].shape and active.dtype.kind == "i"
     assert active[0] == 0 and np.count_nonzero(active) > 20
     assert active.sum() == sum(s["active_limits"].values())
+
+
+def test_acceleration_limits_keep_the_window_and_give_way_to_the_stops(talos: Robot) -> None:
+    """Each rate's bounds are the position and velocity bounds cut to q'_prev +- a_max dt;
+    where the window misses those bounds, the rate is held at the nearest one of them."""
+    a_max = 30.0
+    plain = JointLimits(talos, braking=A_MAX)
+    limited = JointLimits(talos, braking=A_MAX, acceleration=a_max)
+    rng = np.random.default_rng(5)
+    q = talos.q_nominal.copy()
+    q[7:] = limited.q_min + rng.random(len(limited.q_min)) * (limited.q_max - limited.q_min)
+    lo, hi = plain.bounds(q, DT)
+    for spread in (0.1, 10.0):  # windows mostly inside the bounds, then mostly outside
+        rates = rng.normal(0.0, spread, len(lo))
+        lb, ub = limited.bounds(q, DT, rates)
+        inside = (rates - a_max * DT <= hi) & (rates + a_max * DT >= lo)
+        np.testing.assert_allclose(lb[inside], np.maximum(lo, rates - a_max * DT)[inside])
+        np.testing.assert_allclose(ub[inside], np.minimum(hi, rates + a_max * DT)[inside])
+        above, below = rates - a_max * DT > hi, rates + a_max * DT < lo
+        assert np.all(lb[above] == hi[above]) and np.all(ub[above] == hi[above])
+        assert np.all(lb[below] == lo[below]) and np.all(ub[below] == lo[below])
+        assert np.all(lb >= lo) and np.all(ub <= hi) and np.all(lb <= ub)
+
+
+def test_a_run_with_acceleration_limits_changes_no_rate_faster(tmp_path: Path) -> None:
+    """The right hand out of reach with limits.acceleration 40 rad/s^2: between ticks no
+    joint rate (from the recorded configurations) changes by more than a_max dt (to the
+    contacts' correction, 1e-6 rad/s), and no joint leaves its range."""
+    text = FAR_RIGHT.replace("dt: 0.005\n", "dt: 0.005\nlimits: {acceleration: 40.0}\n")
+    npz, js = tmp_path / "a.npz", tmp_path / "a.json"
+    assert (
+        main(
+            [
+                "run",
+                str(write_task(tmp_path, text)),
+                "--out",
+                str(npz),
+                "--json",
+                str(js),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    rates = np.diff(np.load(npz)["q"][:, 7:], axis=0) / DT
+    assert np.abs(np.diff(rates, axis=0)).max() <= 40.0 * DT + 1e-6
+    assert np.abs(rates[0]).max() <= 40.0 * DT + 1e-6  # from rest
+    assert json.loads(js.read_text())["max_joint_limit_violation_rad"] <= 1e-9
+
+
+@pytest.mark.parametrize("a_max", [0.0, -1.0, float("nan"), "fast"])
+def test_a_bad_acceleration_limit_is_refused(a_max: object) -> None:
+    from wbqp.errors import ArgumentError
+    from wbqp.limits import AccelerationLimit
+
+    with pytest.raises(ArgumentError, match=r"AccelerationLimit\.a_max"):
+        AccelerationLimit(a_max)  # type: ignore[arg-type]

@@ -123,6 +123,12 @@ CASES = [
     ),
     ("inf kc", ("dt: 0.005", "dt: 0.005\ncontroller: {kc: .inf}"), "controller.kc", ["finite"]),
     (
+        "negative acceleration limit",
+        ("dt: 0.005", "dt: 0.005\nlimits: {acceleration: -1.0}"),
+        "limits.acceleration",
+        [],
+    ),
+    (
         "fractional filter passes",
         ("dt: 0.005", "dt: 0.005\ncontroller: {dynamics_filter: 1.5}"),
         "controller.dynamics_filter",

@@ -51,6 +51,7 @@ _PUBLIC = {
     "FrameTask": "wbqp.tasks",
     "JointHoldTask": "wbqp.tasks",
     "PostureTask": "wbqp.tasks",
+    "AccelerationLimit": "wbqp.limits",
     "PositionLimit": "wbqp.limits",
     "VelocityLimit": "wbqp.limits",
 }
@@ -74,6 +75,7 @@ __all__ = [  # noqa: RUF022 (the order of _PUBLIC)
     "FrameTask",
     "JointHoldTask",
     "PostureTask",
+    "AccelerationLimit",
     "PositionLimit",
     "VelocityLimit",
 ]
@@ -88,7 +90,7 @@ if TYPE_CHECKING:
         TaskFileError,
         WbqpError,
     )
-    from wbqp.limits import PositionLimit, VelocityLimit
+    from wbqp.limits import AccelerationLimit, PositionLimit, VelocityLimit
     from wbqp.robot import Robot, load_robot
     from wbqp.taskfile import TaskFile, load_task
     from wbqp.tasks import (

@@ -109,6 +109,7 @@ def time_wbqp(
                     robot,
                     position_limits=task.limits.position,
                     velocity_limits=task.limits.velocity,
+                    acceleration_limit=task.limits.acceleration,
                     **qp,
                 ),
             )

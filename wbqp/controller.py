@@ -123,6 +123,7 @@ def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
             backend=task.qp.backend,
             position_limits=task.limits.position,
             velocity_limits=task.limits.velocity,
+            acceleration_limit=task.limits.acceleration,
             posture_gain=task.qp.posture_gain,
             unconstrained_first=task.qp.unconstrained_first,
             warm_start=task.qp.warm_start,

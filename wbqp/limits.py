@@ -5,6 +5,11 @@ which holds at the very tick a joint arrives at its stop (joints integrate linea
 also brakes before its stop: |q'| <= sqrt(2 a_max d) at distance d, so it arrives with a
 deceleration under a_max instead of stopping dead from full speed in one tick.
 Velocity limits: |q'| <= v_max from the URDF (joints whose URDF limit is 0 have none).
+Acceleration limits (an addition, off unless asked for): |q' - q'_prev| <= a_max dt, q'_prev
+the rates of the tick before, so that a bound switching on changes the rates by at most
+a_max dt a tick instead of at once (the CoM's acceleration, hence the ZMP, would jump). They
+give way to the position and velocity limits where both cannot hold: the rate closest to
+the acceleration window within those.
 A joint found outside its range may only move back towards it.
 """
 
@@ -45,7 +50,18 @@ class VelocityLimit:
         return JointLimits(robot, False, True).bounds(q, dt)
 
 
-Limit = PositionLimit | VelocityLimit
+class AccelerationLimit:
+    """|q'_k - q'_{k-1}| <= a_max dt on every joint, a_max [rad/s^2] (module docstring)."""
+
+    def __init__(self, a_max: float) -> None:
+        if not (isinstance(a_max, int | float) and np.isfinite(a_max) and a_max > 0):
+            raise ArgumentError(
+                "AccelerationLimit.a_max", repr(a_max), "a finite a_max > 0 [rad/s^2]"
+            )
+        self.a_max = float(a_max)
+
+
+Limit = PositionLimit | VelocityLimit | AccelerationLimit
 
 
 class JointLimits:
@@ -55,22 +71,33 @@ class JointLimits:
     @classmethod
     def of(cls, robot: Robot, limits: Sequence[Limit]) -> JointLimits:
         for i, limit in enumerate(limits):
-            if not isinstance(limit, PositionLimit | VelocityLimit):
+            if not isinstance(limit, PositionLimit | VelocityLimit | AccelerationLimit):
                 raise ArgumentError(
-                    f"limits[{i}]", repr(limit)[:60], "PositionLimit or VelocityLimit"
+                    f"limits[{i}]",
+                    repr(limit)[:60],
+                    "PositionLimit, VelocityLimit or AccelerationLimit",
                 )
         position = [limit for limit in limits if isinstance(limit, PositionLimit)]
         braking = min((limit.braking for limit in position), default=0.0)
         velocity = any(isinstance(limit, VelocityLimit) for limit in limits)
-        return cls(robot, bool(position), velocity, braking)
+        accelerations = [limit.a_max for limit in limits if isinstance(limit, AccelerationLimit)]
+        return cls(robot, bool(position), velocity, braking, min(accelerations, default=0.0))
 
     def __init__(
-        self, robot: Robot, position: bool = True, velocity: bool = True, braking: float = 20.0
+        self,
+        robot: Robot,
+        position: bool = True,
+        velocity: bool = True,
+        braking: float = 20.0,
+        acceleration: float = 0.0,
     ) -> None:
+        """`braking`: the deceleration before a stop [rad/s^2]; `acceleration`: a_max of the
+        acceleration limits [rad/s^2] (0: none)."""
         model = robot.model
         self.position = position
         self.velocity = velocity
         self.braking = braking  # a_max [rad/s^2]
+        self.acceleration = acceleration  # [rad/s^2], 0: no acceleration limits
         self.q_min = np.asarray(model.lowerPositionLimit[7:], dtype=float)
         self.q_max = np.asarray(model.upperPositionLimit[7:], dtype=float)
         v_max = np.asarray(model.velocityLimit[6:], dtype=float)
@@ -79,8 +106,11 @@ class JointLimits:
         self.v_max = np.where(v_max > 0, v_max * (1.0 - VELOCITY_MARGIN), np.inf)
         self.names = tuple(model.names[j] for j in range(2, model.njoints))
 
-    def bounds(self, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-        """(lb, ub) on q' [rad/s] at configuration q (`joint_bounds`)."""
+    def bounds(
+        self, q: FloatArray, dt: float, rates: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """(lb, ub) on q' [rad/s] at configuration q (`joint_bounds`), `rates` the joint rates
+        of the tick before (for the acceleration limits; none: at rest)."""
         return joint_bounds(
             q[7:],
             dt,
@@ -90,6 +120,8 @@ class JointLimits:
             self.position,
             self.velocity,
             self.braking,
+            np.zeros(len(self.q_min)) if rates is None else rates,
+            self.acceleration,
         )
 
     def active(self, x: FloatArray, lb: FloatArray, ub: FloatArray, tol: float = 1e-9) -> list[str]:
@@ -107,8 +139,11 @@ def joint_bounds(
     position: bool,
     velocity: bool,
     braking: float,
+    rates: np.ndarray,
+    acceleration: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The module docstring's bounds, joint by joint."""
+    """The module docstring's bounds, joint by joint; `rates` the joint rates of the tick
+    before, `acceleration` a_max (0: no acceleration limits)."""
     n = len(joints)
     lb, ub = np.empty(n), np.empty(n)
     for i in range(n):
@@ -121,6 +156,9 @@ def joint_bounds(
                 hi = min(hi, np.sqrt(2 * braking * max(above, 0.0)))
             if lo > hi:  # outside the range: only back towards it
                 lo, hi = (hi, hi) if lo > 0 else (lo, lo)
+        if acceleration > 0:  # within [lo, hi], as near the window as they allow
+            step = acceleration * dt
+            lo, hi = min(max(lo, rates[i] - step), hi), max(min(hi, rates[i] + step), lo)
         lb[i], ub[i] = lo, hi
     return lb, ub
 

@@ -67,6 +67,8 @@ class ControllerConfig(StrictModel):
 class LimitsConfig(StrictModel):
     position: Flag = True
     velocity: Flag = True
+    # addition: |q'_k - q'_{k-1}| <= acceleration dt on every joint (wbqp.limits; 0: none)
+    acceleration: Annotated[Real, within(0.0, 1e6)] = 0.0  # [rad/s^2]
 
 
 class QpConfig(StrictModel):

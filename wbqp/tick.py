@@ -58,7 +58,7 @@ CONSTANTS = (
     # the resolution: which one, the limbs' columns, posture and joint limits (full model)
     *("qp", "shortcut", "active_set", "cols", "ncols", "posture_gain", "q_nominal"),
     *("q_min", "q_max"),
-    *("v_max", "position_limits", "velocity_limits", "braking"),
+    *("v_max", "position_limits", "velocity_limits", "braking", "acceleration"),
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
@@ -140,6 +140,8 @@ def compiled_tick(
             k.position_limits,
             k.velocity_limits,
             k.braking,
+            k.v[6:],  # the rates of the tick before (the output buffer, not yet refilled)
+            k.acceleration,
         )
         if not k.shortcut and not k.active_set:
             return CASCADE, q
@@ -290,11 +292,17 @@ class CompiledTick(Tick):
         self.qp = solver if isinstance(solver, QpSolver) else None
         if self.qp is not None:
             lim = self.qp.limits
-            limits: tuple[Any, ...] = (lim.v_max, lim.position, lim.velocity, lim.braking)
+            limits: tuple[Any, ...] = (
+                lim.v_max,
+                lim.position,
+                lim.velocity,
+                lim.braking,
+                lim.acceleration,
+            )
             posture: tuple[Any, ...] = (self.qp.posture_gain, self.qp.q_nominal)
             shortcut, active_set = self.qp.unconstrained_first, self.qp.active_set
         else:
-            limits = (np.full(nj, np.inf), False, False, 0.0)
+            limits = (np.full(nj, np.inf), False, False, 0.0, 0.0)
             posture = (0.0, np.zeros(nj))
             shortcut = active_set = False
         self._solver_args: tuple[Any, ...] = (
@@ -364,7 +372,9 @@ class CompiledTick(Tick):
                 self.w_d.copy(),
                 refs.priorities,
             )
-            return self.advance(kin, refs, qp.finish(kin, cmd, lb, ub))
+            sol = qp.finish(kin, cmd, lb, ub)
+            self.v[:] = sol.v  # the next tick's acceleration limits start from these rates
+            return self.advance(kin, refs, sol)
         kin.q = q_next
         active = qp.limits.active(self.v[6:], lb, ub)
         if status == SOLVED:

@@ -117,6 +117,7 @@ class QpSolver:
         backend: str = ACTIVE_SET,
         position_limits: bool = True,
         velocity_limits: bool = True,
+        acceleration_limit: float = 0.0,
         posture_gain: float = 1.0,
         unconstrained_first: bool = True,
         warm_start: bool = False,
@@ -124,14 +125,18 @@ class QpSolver:
         limits: JointLimits | None = None,
     ) -> None:
         """`backend`: ACTIVE_SET (wbqp.solvers.active_set; the cascade on CASCADE_FALLBACK
-        where it does not settle) or the cascade's QP backend; `limits` replaces the position
-        and velocity switches when given."""
+        where it does not settle) or the cascade's QP backend; `acceleration_limit` a_max
+        [rad/s^2] (0: none); `limits` replaces the position, velocity and acceleration
+        settings when given."""
         self.robot = robot
         self.active_set = backend == ACTIVE_SET
         self.backend: Backend = make_backend(
             CASCADE_FALLBACK if self.active_set else backend, warm_start
         )
-        self.limits = limits or JointLimits(robot, position_limits, velocity_limits)
+        self.limits = limits or JointLimits(
+            robot, position_limits, velocity_limits, acceleration=acceleration_limit
+        )
+        self.rates: FloatArray | None = None  # the last `solve`'s joint rates (acceleration limits)
         self.posture_gain = posture_gain
         self.unconstrained_first = unconstrained_first
         self.regularization = regularization
@@ -139,8 +144,10 @@ class QpSolver:
         self.cols, self.ncols = robot.limb_cols, robot.limb_ncols
 
     def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
-        lb, ub = self.limits.bounds(kin.q, dt)
-        return self.finish(kin, cmd, lb, ub)
+        lb, ub = self.limits.bounds(kin.q, dt, self.rates)
+        sol = self.finish(kin, cmd, lb, ub)
+        self.rates = sol.v[6:].copy()
+        return sol
 
     def finish(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
         """The tick within the bounds [lb, ub]: the hierarchy without them (compiled), else
