@@ -553,6 +553,64 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
         out.print(f"[yellow]{escape(where)}[/]: {'; '.join(problems)}")
 
 
+@app.command("sweep")
+@click.argument("sweep_file", type=click.Path(path_type=Path))
+@click.option(
+    "--out", "out_path", type=click.Path(path_type=Path), required=True, help="the table (Parquet)"
+)
+@click.option(
+    "--scheduler", help="a running dask scheduler (tcp://HOST:PORT); default: a local cluster"
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1, max=1024),
+    help="the local cluster's worker processes  [default: the number of cores]",
+)
+@click.option("--resume", is_flag=True, help="keep the rows already in the table, run the rest")
+@click.option("--plots", "plots_dir", type=click.Path(path_type=Path), help="write PNG plots here")
+@click.option("--quiet", is_flag=True, help="no progress bar or summary")
+def sweep_command(
+    sweep_file: Path,
+    out_path: Path,
+    scheduler: str | None,
+    workers: int | None,
+    resume: bool,
+    plots_dir: Path | None,
+    quiet: bool,
+) -> None:
+    """Run a task file over a grid of its fields on Dask (docs/sweeps.md)."""
+    from wbqp.sweep import sweep
+
+    if scheduler is not None and workers is not None:
+        raise InputError(None, "--workers", str(workers), "no --workers with --scheduler")
+    check_outputs({"--out": out_path}, {"--plots": plots_dir})
+    bar = _progress(not quiet)
+    if bar is None:
+        result = sweep(sweep_file, out_path, scheduler, workers, resume)
+    else:
+        with bar:
+            job = bar.add_task(escape(f"sweep {sweep_file.name}"), total=None)
+            result = sweep(
+                sweep_file, out_path, scheduler, workers, resume,
+                lambda k, n: bar.update(job, completed=k, total=n),
+            )  # fmt: skip
+    if plots_dir is not None:
+        from wbqp.sweep import load_sweep
+        from wbqp.viz.plots import sweep_plots
+
+        sweep_plots(load_sweep(sweep_file), result.rows, plots_dir)
+    if not quiet:
+        counts = {status: 0 for status in ("ok", "failed", "bad_input")}
+        for row in result.rows:
+            counts[row["status"]] = counts.get(row["status"], 0) + 1
+        statuses = ", ".join(f"{status} {n}" for status, n in counts.items())
+        where = f" on {result.workers} workers" if result.ran else ""
+        out.print(
+            f"{len(result.rows)} points ({statuses}): {result.ran} run{where}, {result.kept} "
+            f"kept, in {result.wall_s:.1f} s; table: {escape(str(out_path))}"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code (docs/run-output.md): 0 done,
     1 a run that stopped early or an internal error, 2 bad input, 130/143 interrupted."""

@@ -25,6 +25,7 @@ class InputError(WbqpError):
         self.file = file
         self.path = path
         self.found = found
+        self.expected = expected
 
 
 class ArgumentError(InputError):

@@ -230,3 +230,109 @@ def _mark_fall(rec: SimRecord, axes: Any) -> None:
     if rec.fall_time_s is not None:
         for ax in axes:
             ax.axvline(rec.fall_time_s, color="tab:red", lw=0.8, ls=":")
+
+
+def sweep_plots(sweep: Any, rows: list[dict[str, Any]], folder: Path) -> list[Path]:
+    """A sweep's table as figures: over (controller.kp, controller.kc) when both are in its
+    grid, the stability map (`stability_map`); else its metric against its first grid key.
+    `sweep` is a wbqp.sweep.Sweep."""
+    folder.mkdir(parents=True, exist_ok=True)
+    metric = "max_com_error_m" if sweep.spec.mode == "run" else "cop_ref_error_rms_m"
+    keys = sweep.keys
+    if "controller.kp" in keys and "controller.kc" in keys:
+        path = folder / "stability_map.png"
+        stability_map(sweep, rows, metric, path)
+        return [path]
+    key = keys[0]
+    path = folder / f"sweep_{key.replace('.', '_').replace('[', '_').replace(']', '')}.png"
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    values = sorted({row[key] for row in rows}, key=lambda v: (str(type(v)), v))
+    worst = [
+        _worst(r.get(metric) for r in rows if r[key] == v and r["status"] == "ok") for v in values
+    ]
+    labels = [str(v) for v in values]
+    ax.plot(
+        labels,
+        [1e3 * w if w is not None else np.nan for w in worst],
+        "o-",
+        label=f"worst {metric} of the ok points",
+    )
+    for status, marker, colour in (("failed", "v", "tab:red"), ("bad_input", "x", "0.4")):
+        marked = [str(r[key]) for r in rows if r["status"] == status]
+        if marked:
+            ax.plot(marked, [0.0] * len(marked), marker, color=colour, ms=9, ls="", label=status)
+    ax.set_xlabel(key)
+    ax.set_ylabel(f"{metric} [mm]")
+    ax.set_title(f"{sweep.path.name}: {len(rows)} points")
+    ax.legend(fontsize=8)
+    _save(fig, path)
+    return [path]
+
+
+def _worst(values: Any) -> float | None:
+    present = [float(v) for v in values if v is not None]
+    return max(present) if present else None
+
+
+def stability_map(sweep: Any, rows: list[dict[str, Any]], metric: str, path: Path) -> None:
+    """The sweep's metric (the worst over the other grid keys, ok points) at each (k_p, k_c),
+    failed and refused points marked, over three regions (docs/stability.md): the paper's
+    (31)-(32) as printed, the corrected Lyapunov region (38), and the exact one of the sampled
+    loop at the task's dt (0 <= k_p < k_c, k_c dt < 2)."""
+    from wbqp.control.stability import discrete_instability, omega_n
+    from wbqp.robot import load_robot
+
+    robot = load_robot(str(sweep.task_data.get("robot", "talos")))
+    w = omega_n(float(robot.nominal_com[2]))
+    dt = float(sweep.task_data.get("dt", 0.005))
+    cells: dict[tuple[float, float], list[dict[str, Any]]] = {}
+    for row in rows:
+        cells.setdefault((float(row["controller.kp"]), float(row["controller.kc"])), []).append(row)
+    kps = [kp for kp, _ in cells]
+    kcs = [kc for _, kc in cells]
+    kp_top, kc_top = 1.15 * max(max(kps), 1.0), 1.15 * max(max(kcs), 1.0)
+    kp_grid, kc_grid = np.meshgrid(np.linspace(0, kp_top, 300), np.linspace(0, kc_top, 300))
+    paper = (kc_grid > w) & (kp_grid > 0) & (kp_grid < w)
+    lyapunov = (kc_grid > w) & (kp_grid > 0) & (kp_grid * kc_grid < w * w)
+    exact = np.vectorize(lambda p, c: discrete_instability(p, c, w, dt) is None)(kp_grid, kc_grid)
+    fig, ax = plt.subplots(figsize=(7.5, 6))
+    for mask, colour, label in (
+        (exact, "tab:green", f"exact, sampled at dt = {dt:g} s"),
+        (paper, "tab:orange", "paper (31)-(32) as printed"),
+        (lyapunov, "tab:blue", "corrected: Lyapunov (38)"),
+    ):
+        ax.contourf(
+            kp_grid, kc_grid, mask.astype(float), levels=[0.5, 1.5], colors=[colour], alpha=0.15
+        )
+        ax.contour(
+            kp_grid, kc_grid, mask.astype(float), levels=[0.5], colors=[colour], linewidths=1.5
+        )
+        ax.plot([], [], color=colour, lw=6, alpha=0.4, label=label)
+    ok = [
+        (kp, kc, _worst(r.get(metric) for r in rs if r["status"] == "ok"))
+        for (kp, kc), rs in cells.items()
+    ]
+    shown = [(kp, kc, 1e3 * m) for kp, kc, m in ok if m is not None]
+    if shown:
+        x, y, z = zip(*shown, strict=True)
+        dots = ax.scatter(x, y, c=z, cmap="viridis", s=90, edgecolors="k", zorder=3)
+        fig.colorbar(dots, ax=ax, label=f"worst {metric} [mm]")
+    for status, marker, colour in (("failed", "v", "tab:red"), ("bad_input", "x", "0.2")):
+        marked = [
+            (kp, kc) for (kp, kc), rs in cells.items() if any(r["status"] == status for r in rs)
+        ]
+        if marked:
+            ax.plot(
+                *zip(*marked, strict=True),
+                marker,
+                color=colour,
+                ms=10,
+                ls="",
+                label=status,
+                zorder=4,
+            )
+    ax.set_xlabel("k_p, ZMP gain [1/s]")
+    ax.set_ylabel("k_c, CoM gain [1/s]")
+    ax.set_title(f"{sweep.path.name}: w_n = {w:.2f} 1/s, {len(rows)} points")
+    ax.legend(fontsize=8, loc="upper left")
+    _save(fig, path)
