@@ -262,6 +262,7 @@ def sweep_plots(sweep: Any, rows: list[dict[str, Any]], folder: Path) -> list[Pa
         if marked:
             ax.plot(marked, [0.0] * len(marked), marker, color=colour, ms=9, ls="", label=status)
     ax.set_xlabel(key)
+    ax.tick_params(axis="x", labelrotation=25)
     ax.set_ylabel(f"{metric} [mm]")
     ax.set_title(f"{sweep.path.name}: {len(rows)} points")
     ax.legend(fontsize=8)
@@ -334,5 +335,5 @@ def stability_map(sweep: Any, rows: list[dict[str, Any]], metric: str, path: Pat
     ax.set_xlabel("k_p, ZMP gain [1/s]")
     ax.set_ylabel("k_c, CoM gain [1/s]")
     ax.set_title(f"{sweep.path.name}: w_n = {w:.2f} 1/s, {len(rows)} points")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
     _save(fig, path)
