@@ -45,3 +45,10 @@ def write_task(tmp_path: Path, text: str, name: str = "task.yaml") -> Path:
     path = tmp_path / name
     path.write_text(text)
     return path
+
+
+def run_to_files(task: Path, npz: Path, js: Path, *extra: str) -> int:
+    """`wbqp run TASK --out NPZ --json JS --quiet EXTRA...`'s exit code."""
+    from wbqp.cli import main
+
+    return main(["run", str(task), *extra, "--out", str(npz), "--json", str(js), "--quiet"])

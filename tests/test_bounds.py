@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wbqp.cli import main
 from wbqp.command import build_command
 from wbqp.controller import Controller
 from wbqp.limits import JointLimits
@@ -18,23 +17,13 @@ from wbqp.robot import Robot
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import load_task
 
-from .conftest import write_task
+from .conftest import run_to_files, write_task
+from .test_qp import FAR
 
 DT = 0.005
 A_MAX = 20.0  # PositionLimit's default braking [rad/s^2]
 
-FAR_RIGHT = """\
-name: far_right
-robot: talos
-dt: 0.005
-phases:
-  - duration: 1.5
-    support: double
-    targets:
-      - {limb: right_hand, offset: [0.55, 0.0, 0.1]}
-  - duration: 0.5
-    support: double
-"""
+FAR_RIGHT = FAR.replace("name: far", "name: far_right").replace("left_hand", "right_hand")
 
 
 @pytest.mark.parametrize("side", ["lower", "upper"])
@@ -110,7 +99,7 @@ def test_the_right_hand_out_of_reach_keeps_its_limits_and_counts_its_bounds(
     the summary's `active_limits`."""
     npz, js = tmp_path / "r.npz", tmp_path / "r.json"
     path = write_task(tmp_path, FAR_RIGHT)
-    assert main(["run", str(path), "--out", str(npz), "--json", str(js), "--quiet"]) == 0
+    assert run_to_files(path, npz, js) == 0
     s = json.loads(js.read_text())
     d = np.load(npz)
     assert s["max_joint_limit_violation_rad"] <= 1e-9
@@ -150,20 +139,7 @@ def test_a_run_with_acceleration_limits_changes_no_rate_faster(tmp_path: Path) -
     contacts' correction, 1e-6 rad/s), and no joint leaves its range."""
     text = FAR_RIGHT.replace("dt: 0.005\n", "dt: 0.005\nlimits: {acceleration: 40.0}\n")
     npz, js = tmp_path / "a.npz", tmp_path / "a.json"
-    assert (
-        main(
-            [
-                "run",
-                str(write_task(tmp_path, text)),
-                "--out",
-                str(npz),
-                "--json",
-                str(js),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    assert run_to_files(write_task(tmp_path, text), npz, js) == 0
     rates = np.diff(np.load(npz)["q"][:, 7:], axis=0) / DT
     assert np.abs(np.diff(rates, axis=0)).max() <= 40.0 * DT + 1e-6
     assert np.abs(rates[0]).max() <= 40.0 * DT + 1e-6  # from rest

@@ -10,7 +10,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wbqp.cli import main
 from wbqp.planning.dynamics_filter import com_offset
 from wbqp.planning.footsteps import plan_steps, step_count, walk_duration
 from wbqp.planning.walk import VERTICAL_SHARE, WalkPlan, sole_centre, swing_path
@@ -20,7 +19,7 @@ from wbqp.taskfile import WalkConfig, load_task
 from wbqp.types import FEET
 from wbqp.zmp import ZmpMeter, signed_margin, support_polygon
 
-from .conftest import write_task
+from .conftest import run_to_files, write_task
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -187,22 +186,7 @@ def test_walks(tmp_path: Path, name: str, solver: str) -> None:
         text += f"disturbance: {disturbance}\n"
     text += f"phases:\n  - walk:\n      {walk}\n"
     npz, js = tmp_path / "w.npz", tmp_path / "w.json"
-    assert (
-        main(
-            [
-                "run",
-                str(write_task(tmp_path, text)),
-                "--solver",
-                solver,
-                "--out",
-                str(npz),
-                "--json",
-                str(js),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    assert run_to_files(write_task(tmp_path, text), npz, js, "--solver", solver) == 0
     s = json.loads(js.read_text())
     d = np.load(npz)
     distance = float(walk.split()[1])
