@@ -13,13 +13,15 @@ k > 0 the solution of level k - 1 is kept: it honours every higher level and the
 Shortcut (exact): the same hierarchy without bounds is solved first. If its solution is
 inside the bounds it is the cascade's solution too (each level's bounded optimum can be no
 better than the unbounded one, and that one is feasible), and no QP is needed; otherwise
-the cascade runs on the backend. When the stacked equalities have full row rank and no
+the cascade's problem is solved by the active set (`qp.backend: active-set`, the default,
+wbqp.solvers.active_set, compiled), or by the cascade of QPs on a backend (the reference,
+`QpSolver.resolve`). When the stacked equalities have full row rank and no
 singular value under SIGMA_SAFE (the common case), every level is met and the hierarchy's
 solution is one projection, `wbqp.solvers.hierarchy.qp_equality_solution`; otherwise it is found by
 nullspace projections level by level, damped near singularities (`wbqp.solvers.hierarchy.
 damped_hierarchy`, compiled; `lexicographic_lstsq` is the same in Python, for the cascade's
 damping). `wbqp.solvers.hierarchy.qp_resolution` does all that in one compiled call. Set
-`qp.unconstrained_first: false` to always run the cascade.
+`qp.unconstrained_first: false` to always run the active set (or the cascade).
 """
 
 from __future__ import annotations
