@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parent.parent
 HEAD = "robot: talos\ndt: 0.005\n"
 REACH = "phases:\n  - duration: 0.5\n    targets:\n      - {limb: left_hand, offset: %s}\n"
 WALK = (
@@ -186,8 +187,47 @@ def cases() -> list[Case]:
             (0, 1),
         ),
         Case("sim replay", ["replay", "TASK", "--html", "OUT/r.html"], b"PK\x03\x04" + bytes(64)),
+        *sweep_cases(),
     ]
     return c
+
+
+def huge_grid() -> str:
+    """A grid of 50^3 points, over MAX_POINTS."""
+    values = "[" + ", ".join(str(i) for i in range(50)) + "]"
+    keys = ("disturbance.seed", "controller.task_gain", "qp.posture_gain")
+    return "grid: {" + ", ".join(f"{key}: {values}" for key in keys) + "}\n"
+
+
+def sweep_cases() -> list[Case]:
+    """`wbqp sweep` on hostile sweep files (TASK is the sweep file): all refused in one line
+    before any work; and an interrupted table (a bad --resume)."""
+    task = f"task: {ROOT / 'tasks' / 'squat.yaml'}\n"
+    out = ["--out", "OUT/t.parquet", "--quiet"]
+    return [
+        Case("sweep junk", ["sweep", "TASK", *out], "[1, 2", outputs=["t.parquet"]),
+        Case("sweep bomb", ["sweep", "TASK", *out], task + bomb().replace("name:", "grid:", 1)),
+        Case("sweep path", ["sweep", "TASK", *out], task + "grid: {controller.kpp: [1.0]}\n"),
+        Case("sweep nan", ["sweep", "TASK", *out], task + "grid: {controller.kp: [.nan]}\n"),
+        Case("sweep empty", ["sweep", "TASK", *out], task + "grid: {controller.kp: []}\n"),
+        Case("sweep huge grid", ["sweep", "TASK", *out], task + huge_grid()),
+        Case("sweep no task", ["sweep", "TASK", *out], "task: nowhere.yaml\ngrid: {dt: [0.005]}\n"),
+        Case(
+            "sweep out dir",
+            ["sweep", "TASK", "--out", "OUT", "--quiet"],
+            task + "grid: {dt: [0.005]}\n",
+        ),
+        Case(
+            "sweep scheduler",
+            ["sweep", "TASK", *out, "--scheduler", "tcp://127.0.0.1:9"],
+            task + "grid: {dt: [0.005]}\n",
+        ),
+        Case(
+            "sweep resume junk",
+            ["sweep", "TASK", "--out", "RUN", "--quiet", "--resume", "--workers", "1"],
+            task + "grid: {dt: [0.005]}\n",
+        ),
+    ]
 
 
 def run_case(case: Case, timeout: float, run_file: Path) -> tuple[bool, str]:

@@ -228,6 +228,7 @@ def test_the_local_cluster_is_the_default(tmp_path: Path) -> None:
         ({"phases[3].duration": [1.0]}, ["grid.phases[3].duration", "1 entries"]),
         ({"options.push": ["0,40"]}, ["push"]),
         ({}, ["grid", "no keys"]),
+        ({k: list(range(50)) for k in ("disturbance.seed", "qp.posture_gain", "dt")}, ["points"]),
     ],
 )
 def test_bad_grids_exit_2_in_one_line(

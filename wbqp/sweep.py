@@ -28,6 +28,7 @@ import copy
 import itertools
 import json
 import logging
+import math
 import os
 import re
 import tempfile
@@ -46,6 +47,7 @@ from wbqp.schema import StrictModel, read_yaml, validate
 from wbqp.taskfile import PHASE_TAGS, TaskFile
 
 CHECKPOINT_S = 30.0  # the table is rewritten this often while a sweep runs [s]
+MAX_POINTS = 100_000  # a grid of more points is refused (its list alone would fill memory)
 CONNECT_TIMEOUT_S = 10.0  # for a scheduler named by --scheduler
 OPTIONS = "options."  # grid keys that set an option per point (an addition: push sizes)
 Real = Annotated[float, Field(allow_inf_nan=False)]
@@ -156,6 +158,9 @@ def load_sweep(path: Path) -> Sweep:
     validate(TaskFile, task_data, task_path, TaskFileError, PHASE_TAGS)
     if not spec.grid:
         raise SweepFileError(path, "grid", "no keys", "at least one task-file field path")
+    size = math.prod(len(values) for values in spec.grid.values())
+    if size > MAX_POINTS:
+        raise SweepFileError(path, "grid", f"{size:.3g} points", f"at most {MAX_POINTS}")
     for key, values in spec.grid.items():
         field = f"grid.{key}"
         if not values:
