@@ -20,6 +20,7 @@ from wbqp.taskfile import load_task
 from .conftest import TASKS
 
 Problem = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+COLD = np.zeros(0, dtype=np.int64)  # no warm start
 
 
 class Reference:
@@ -109,7 +110,7 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
         reference, _, damping = Reference().solve(problem)
         if any(damping) or reference is None:
             continue
-        x, _, status = bounded_hierarchy(*problem)
+        x, _, status = bounded_hierarchy(*problem, COLD)
         assert status == SETTLED
         assert_equal_to_the_cascade(problem, x)
         checked += 1
@@ -140,12 +141,23 @@ def recorded(path: Path) -> list[Problem]:
 
 
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
-def test_recorded_ticks_equal_the_cascade(name: str) -> None:
+def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
+    """Every third tick, cold and warm-started from the tick before's sides: both equal the
+    cascade; where no level is damped (the optimum unique) they are the same rates."""
     problems = recorded(TASKS / f"{name}.yaml")
     assert len(problems) > 20
-    for problem in problems[::3]:
-        x, side, status = bounded_hierarchy(*problem)
-        assert status == SETTLED
+    warm = COLD
+    warmed = 0
+    for before, problem in zip(problems[::3], problems[1::3], strict=False):
+        warm = bounded_hierarchy(*before, warm)[1]
+        x, side, status = bounded_hierarchy(*problem, warm)
+        cold, _, cold_status = bounded_hierarchy(*problem, COLD)
+        assert status == cold_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
+        assert_equal_to_the_cascade(problem, cold)
         _, _, _, _, lb, ub = problem
         assert np.all(x[side < 0] == lb[side < 0]) and np.all(x[side > 0] == ub[side > 0])
+        if not any(Reference().solve(problem)[2]) and np.any(warm):
+            np.testing.assert_allclose(x, cold, atol=1e-9)
+            warmed += 1
+    assert warmed > 3

@@ -62,7 +62,7 @@ CONSTANTS = (
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
-    *("v", "u", "twists", "w_d", "bounds", "residuals"),
+    *("v", "u", "twists", "w_d", "bounds", "residuals", "side"),
 )
 
 
@@ -165,10 +165,13 @@ def compiled_tick(
         if k.shortcut:
             x, exact = qp_equality_solution(A, b, x_posture)
             solved = exact and bounded_velocity(x, lb, ub, B, c1, k.v)
+            if solved:
+                k.side[:] = 0  # no bound held: the next warm start is cold
         if not solved:  # near a singularity (damped, level by level), or the bounds bind
             if not k.active_set:
                 return CASCADE, q
-            x, _, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub)
+            x, side, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub, k.side)
+            k.side[:] = side  # the next tick's warm start
             if settled != SETTLED:
                 return CASCADE, q
             bounded_velocity(x, lb, ub, B, c1, k.v)
@@ -322,6 +325,7 @@ class CompiledTick(Tick):
         self.w_d = np.zeros(3)
         self.bounds = np.zeros((2, nj))
         self.residuals = np.zeros(N_SLOTS)
+        self.side = np.zeros(nj, dtype=np.int64)  # the active set's warm start
         self._kin: Kinematics | None = None
         self._constants: TickConstants | None = None
 
@@ -337,7 +341,7 @@ class CompiledTick(Tick):
             *(ctl.kp, ctl.kc, ctl.dt, ctl.u_prev, ctl.c_prev),
             *self._solver_args,
             *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
-            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals),
+            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals, self.side),
         )
 
     def __call__(

@@ -20,11 +20,14 @@ Each level's objective falls at every step, so the search ends; W passes from le
 level. A search that exceeds MAX_ITERATIONS steps on a level says so (NOT_SETTLED) and the
 caller runs the cascade on a QP backend instead.
 
-No warm start from the previous tick: every level steps from x = 0 (or the nearest bound),
-as the cascade's levels do (their regularisation picks the least-norm optimum). Started
-from the previous tick's bounds instead, a damped level (near a singularity, where the
-damping pulls towards the level above's solution) comes out elsewhere: 1.5 rad/s apart on
-a tick of tasks/hands_out_of_reach.yaml.
+Warm start: where no level is damped the optimum is unique, and the search starts on the
+bounds the previous tick's solution held (`warm`): that changes only how many steps it
+takes. Where a level is damped (near a singularity the damping pulls towards the level
+above's solution, which is then one point of a set), the result depends on where the
+levels start: every level then steps from x = 0 (or the nearest bound), as the cascade's
+levels do (their regularisation picks the least-norm optimum). Started from the previous
+tick's bounds instead, a damped level came out 1.5 rad/s elsewhere on a tick of
+tasks/hands_out_of_reach.yaml.
 """
 
 from __future__ import annotations
@@ -144,6 +147,17 @@ def _step(M: np.ndarray, r: np.ndarray, lam2: float, y0: np.ndarray) -> np.ndarr
 
 
 @njit(cache=True)
+def _multipliers(ZW: np.ndarray, gZ: np.ndarray) -> np.ndarray:
+    """mu with ZW^T mu = gZ in least squares: by Cholesky of ZW ZW^T where it is well
+    defined (ZW's rows are rows of an orthonormal basis: independent unless degenerate),
+    else by lstsq."""
+    L, ok = _cholesky(gram(ZW), 0.0)
+    if ok:
+        return _solve(L, mv(ZW, gZ))
+    return np.asarray(np.linalg.lstsq(np.ascontiguousarray(ZW.T), gZ)[0])
+
+
+@njit(cache=True)
 def _level(
     Ak: np.ndarray,
     bk: np.ndarray,
@@ -195,7 +209,7 @@ def _level(
             g = x - bk
         else:
             g = mv(np.ascontiguousarray(Ak.T), mv(Ak, x) - bk) + lam2 * (x - start)
-        mu = np.linalg.lstsq(np.ascontiguousarray(ZW.T), mv(np.ascontiguousarray(Z.T), g))[0]
+        mu = _multipliers(ZW, mv(np.ascontiguousarray(Z.T), g))
         tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
         worst, most = -1, tol
         for j in range(len(held)):
@@ -216,28 +230,43 @@ def bounded_hierarchy(
     x_posture: np.ndarray,
     lb: np.ndarray,
     ub: np.ndarray,
+    warm: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The levels A[ends[k-1]:ends[k]] x = b, then x = x_posture, in strict priority within
-    lb <= x <= ub (module docstring). Returns x, the side of each rate at the optimum (-1 on
-    its lower bound, +1 on its upper, 0 free) and the status."""
+    lb <= x <= ub (module docstring). `warm`: the sides of an earlier solution (below), or
+    empty. Returns x, the side of each rate at the optimum (-1 on its lower bound, +1 on its
+    upper, 0 free) and the status."""
     n = A.shape[1]
-    x = np.zeros(n)
-    side = np.zeros(n, dtype=np.int64)
-    for i in range(n):  # from 0, or the nearest bound: every level's step is from there
-        x[i] = min(max(0.0, lb[i]), ub[i])
-        side[i] = -1 if x[i] == lb[i] and lb[i] > 0.0 else 1 if x[i] == ub[i] and ub[i] < 0.0 else 0
-    Z = np.eye(n)
+    Z = np.eye(n)  # the nullspace chain first: each level's rows, damping and directions
+    chain, damping, spans = [Z], [0.0], [(0, 0)]  # (a first entry that types the lists)
     start = 0
-    status = SETTLED
     for end in ends:
         if end == start or Z.shape[1] == 0:
             continue
-        Ak, bk = np.ascontiguousarray(A[start:end]), b[start:end]
+        lam2, N = _damping(np.ascontiguousarray(A[start:end] @ Z))
+        chain.append(Z)
+        damping.append(lam2)
+        spans.append((start, end))
         start = end
-        lam2, N = _damping(np.ascontiguousarray(Ak @ Z))
-        if not _level(Ak, bk, lam2, x, Z, lb, ub, side, False):
-            status = NOT_SETTLED
         Z = np.ascontiguousarray(Z @ N)
+    x = np.zeros(n)
+    side = np.zeros(n, dtype=np.int64)
+    damped = max(damping) > 0.0
+    for i in range(n):  # from 0, or its nearest bound, or the warm start's bound
+        x[i] = min(max(0.0, lb[i]), ub[i])
+        if len(warm) == n and not damped and warm[i] != 0 and lb[i] < ub[i]:
+            side[i] = warm[i]
+            x[i] = lb[i] if warm[i] < 0 else ub[i]
+        elif x[i] == lb[i] and lb[i] > 0.0:
+            side[i] = -1
+        elif x[i] == ub[i] and ub[i] < 0.0:
+            side[i] = 1
+    status = SETTLED
+    for k in range(1, len(chain)):
+        start, end = spans[k]
+        Ak = np.ascontiguousarray(A[start:end])
+        if not _level(Ak, b[start:end], damping[k], x, chain[k], lb, ub, side, False):
+            status = NOT_SETTLED
     if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True):
         status = NOT_SETTLED  # the posture level: A = I, undamped, the last
     for i in range(n):

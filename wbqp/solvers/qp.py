@@ -139,6 +139,7 @@ class QpSolver:
             robot, position_limits, velocity_limits, acceleration=acceleration_limit
         )
         self.rates: FloatArray | None = None  # the last `solve`'s joint rates (acceleration limits)
+        self.side = np.zeros(robot.model.nv - 6, dtype=np.int64)  # the active set's warm start
         self.posture_gain = posture_gain
         self.unconstrained_first = unconstrained_first
         self.regularization = regularization
@@ -165,7 +166,9 @@ class QpSolver:
                 )
         if self.active_set:
             A, b, B, c1, index = self.stack(kin, cmd)
-            x, _, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub)
+            x, self.side, settled = bounded_hierarchy(
+                A, b, index[:N_SLOTS], x_posture, lb, ub, self.side
+            )
             if settled == SETTLED:
                 residuals = slot_residuals(A, b, x, index)
                 return Solution(
