@@ -123,6 +123,12 @@ CASES = [
     ),
     ("inf kc", ("dt: 0.005", "dt: 0.005\ncontroller: {kc: .inf}"), "controller.kc", ["finite"]),
     (
+        "negative braking",
+        ("dt: 0.005", "dt: 0.005\nlimits: {braking: -5.0}"),
+        "limits.braking",
+        [],
+    ),
+    (
         "negative acceleration limit",
         ("dt: 0.005", "dt: 0.005\nlimits: {acceleration: -1.0}"),
         "limits.acceleration",

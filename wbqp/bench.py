@@ -110,6 +110,7 @@ def time_wbqp(
                     position_limits=task.limits.position,
                     velocity_limits=task.limits.velocity,
                     acceleration_limit=task.limits.acceleration,
+                    braking=task.limits.braking,
                     **qp,
                 ),
             )

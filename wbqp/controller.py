@@ -124,6 +124,7 @@ def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
             position_limits=task.limits.position,
             velocity_limits=task.limits.velocity,
             acceleration_limit=task.limits.acceleration,
+            braking=task.limits.braking,
             posture_gain=task.qp.posture_gain,
             unconstrained_first=task.qp.unconstrained_first,
             warm_start=task.qp.warm_start,

@@ -120,6 +120,7 @@ class QpSolver:
         position_limits: bool = True,
         velocity_limits: bool = True,
         acceleration_limit: float = 0.0,
+        braking: float = 20.0,
         posture_gain: float = 1.0,
         unconstrained_first: bool = True,
         warm_start: bool = False,
@@ -128,15 +129,15 @@ class QpSolver:
     ) -> None:
         """`backend`: ACTIVE_SET (wbqp.solvers.active_set; the cascade on CASCADE_FALLBACK
         where it does not settle) or the cascade's QP backend; `acceleration_limit` a_max
-        [rad/s^2] (0: none); `limits` replaces the position, velocity and acceleration
-        settings when given."""
+        [rad/s^2] (0: none), `braking` the deceleration before a stop [rad/s^2]; `limits`
+        replaces the position, velocity, acceleration and braking settings when given."""
         self.robot = robot
         self.active_set = backend == ACTIVE_SET
         self.backend: Backend = make_backend(
             CASCADE_FALLBACK if self.active_set else backend, warm_start
         )
         self.limits = limits or JointLimits(
-            robot, position_limits, velocity_limits, acceleration=acceleration_limit
+            robot, position_limits, velocity_limits, braking, acceleration_limit
         )
         self.rates: FloatArray | None = None  # the last `solve`'s joint rates (acceleration limits)
         self.side = np.zeros(robot.model.nv - 6, dtype=np.int64)  # the active set's warm start
