@@ -196,13 +196,15 @@ def lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, fastmath=FAST)
-def nullspace_qr(B: np.ndarray) -> tuple[np.ndarray, bool]:
-    """An orthonormal basis (d x (d - m) columns) of the nullspace of B (m x d, m <= d) by
-    Householder reflections of B^T, and whether B has full row rank (a pivot over RANK_TOL
-    relative; otherwise the basis is not that nullspace's and the caller uses an SVD)."""
+def nullspace_qr(B: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Z N, N an orthonormal basis (d x (d - m) columns) of the nullspace of B (m x d,
+    m <= d), by Householder reflections of B^T applied to Z (n x d) from the right; and
+    whether B has full row rank (a pivot over RANK_TOL_QR relative; otherwise Z N is not
+    that nullspace's and the caller uses an SVD)."""
     m, d = B.shape
+    n = Z.shape[0]
     C = np.ascontiguousarray(B.T).copy()  # d x m, reduced to R in place
-    Q = np.eye(d)
+    W = Z.copy()  # Z (I - 2 v v^T / |v|^2) ... for each reflector
     v = np.zeros(d)
     pivots = np.zeros(m)
     for j in range(m):
@@ -214,31 +216,32 @@ def nullspace_qr(B: np.ndarray) -> tuple[np.ndarray, bool]:
         pivots[j] = abs(alpha)
         if norm == 0.0:
             continue
-        vnorm2 = 0.0
         for i in range(j, d):
             v[i] = C[i, j]
         v[j] -= alpha
+        vnorm2 = 0.0
         for i in range(j, d):
             vnorm2 += v[i] * v[i]
         if vnorm2 == 0.0:
             continue
-        for c in range(j, m):  # C <- (I - 2 v v^T / |v|^2) C
+        scale = 2.0 / vnorm2
+        for c in range(j, m):
             t = 0.0
             for i in range(j, d):
                 t += v[i] * C[i, c]
-            t *= 2.0 / vnorm2
+            t *= scale
             for i in range(j, d):
                 C[i, c] -= t * v[i]
-        for r in range(d):  # Q <- Q (I - 2 v v^T / |v|^2)
+        for r in range(n):
             t = 0.0
             for i in range(j, d):
-                t += Q[r, i] * v[i]
-            t *= 2.0 / vnorm2
+                t += W[r, i] * v[i]
+            t *= scale
             for i in range(j, d):
-                Q[r, i] -= t * v[i]
+                W[r, i] -= t * v[i]
     largest = pivots.max() if m else 0.0
     full = True
     for j in range(m):
         if pivots[j] <= RANK_TOL_QR * max(1.0, largest):
             full = False
-    return np.ascontiguousarray(Q[:, m:]), full
+    return np.ascontiguousarray(W[:, m:]), full

@@ -86,36 +86,37 @@ def _solve(L: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _nullspace(M: np.ndarray) -> np.ndarray:
-    """An orthonormal basis (columns) of the nullspace of M: Householder reflections when M
-    has full row rank, else its SVD."""
+def _within(Z: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """Z N, N an orthonormal basis (columns) of the nullspace of M: Householder reflections
+    when M has full row rank, else its SVD."""
     if M.shape[0] == 0:
-        return np.eye(M.shape[1])
+        return Z
     if M.shape[0] <= M.shape[1]:
-        N, full = nullspace_qr(M)
+        ZN, full = nullspace_qr(M, Z)
         if full:
-            return N
+            return ZN
     _, s, Vt = np.linalg.svd(M)
-    return np.ascontiguousarray(Vt[_rank(s) :].T)
+    return np.ascontiguousarray(Z @ np.ascontiguousarray(Vt[_rank(s) :].T))
 
 
 @njit(cache=True)
-def _damping(M: np.ndarray) -> tuple[float, np.ndarray]:
+def _damping(M: np.ndarray, Z: np.ndarray) -> tuple[float, np.ndarray]:
     """The level's damping lambda^2 (`damped_hierarchy`'s: singular_damping of the smallest
-    nonzero singular value of M = A_k Z) and the nullspace of M, what the level leaves
-    free."""
+    nonzero singular value of M = A_k Z) and Z N, N the nullspace of M: what the level
+    leaves free."""
     m, d = M.shape
     if 0 < m <= d:
-        N, full = nullspace_qr(M)
+        ZN, full = nullspace_qr(M, Z)
         if full:
             G = gram(M)
             L = np.zeros((m, m))
             if cholesky_into(G, -SIGMA2, L):
-                return 0.0, N
-            return singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0))), N
+                return 0.0, ZN
+            return singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0))), ZN
     _, s, Vt = np.linalg.svd(M)
     rank = _rank(s)
-    return (singular_damping(s[rank - 1]) if rank else 0.0), np.ascontiguousarray(Vt[rank:].T)
+    lam2 = singular_damping(s[rank - 1]) if rank else 0.0
+    return lam2, np.ascontiguousarray(Z @ np.ascontiguousarray(Vt[rank:].T))
 
 
 @njit(cache=True)
@@ -177,7 +178,7 @@ def _level(
     for _ in range(MAX_ITERATIONS):
         held = np.flatnonzero(side != 0)
         ZW = np.ascontiguousarray(Z[held, :])
-        D = np.ascontiguousarray(Z @ _nullspace(ZW)) if len(held) else Z
+        D = _within(Z, ZW) if len(held) else Z
         if D.shape[1] > 0:  # step 1, damped towards the level's start as the cascade is
             Dt = np.ascontiguousarray(D.T)
             if posture:
@@ -243,12 +244,12 @@ def bounded_hierarchy(
     for end in ends:
         if end == start or Z.shape[1] == 0:
             continue
-        lam2, N = _damping(np.ascontiguousarray(A[start:end] @ Z))
+        lam2, ZN = _damping(np.ascontiguousarray(A[start:end] @ Z), Z)
         chain.append(Z)
         damping.append(lam2)
         spans.append((start, end))
         start = end
-        Z = np.ascontiguousarray(Z @ N)
+        Z = ZN
     x = np.zeros(n)
     side = np.zeros(n, dtype=np.int64)
     damped = max(damping) > 0.0
