@@ -162,7 +162,7 @@ def compiled_tick(
         )
         lb, ub = k.bounds[0], k.bounds[1]
         solved = False
-        if k.shortcut:
+        if k.shortcut and not np.any(k.side):  # bounds held last tick: likely again
             x, exact = qp_equality_solution(A, b, x_posture)
             solved = exact and bounded_velocity(x, lb, ub, B, c1, k.v)
             if solved:
