@@ -169,10 +169,11 @@ def _level(
     ub: np.ndarray,
     side: np.ndarray,
     posture: bool,
+    AZ: np.ndarray,
 ) -> bool:
     """Steps 1-3 of the module docstring on one level: x and side updated in place; whether
     the level settled. `posture`: A_k = I (the step is then D D^T r: D is orthonormal and
-    the level undamped)."""
+    the level undamped); AZ: A_k Z, the chain's (D = Z while no rate is held)."""
     n = len(x)
     start = x.copy()
     for _ in range(MAX_ITERATIONS):
@@ -184,7 +185,7 @@ def _level(
             if posture:
                 p = mv(D, mv(Dt, bk - x))
             else:
-                M = np.ascontiguousarray(Ak @ D)
+                M = np.ascontiguousarray(Ak @ D) if len(held) else AZ
                 p = mv(D, _step(M, bk - mv(Ak, x), lam2, mv(Dt, x - start)))
             alpha, block, to = 1.0, -1, 0  # step 2
             for i in range(n):
@@ -240,12 +241,15 @@ def bounded_hierarchy(
     n = A.shape[1]
     Z = np.eye(n)  # the nullspace chain first: each level's rows, damping and directions
     chain, damping, spans = [Z], [0.0], [(0, 0)]  # (a first entry that types the lists)
+    products = [Z]
     start = 0
     for end in ends:
         if end == start or Z.shape[1] == 0:
             continue
-        lam2, ZN = _damping(np.ascontiguousarray(A[start:end] @ Z), Z)
+        AZ = np.ascontiguousarray(A[start:end] @ Z)
+        lam2, ZN = _damping(AZ, Z)
         chain.append(Z)
+        products.append(AZ)
         damping.append(lam2)
         spans.append((start, end))
         start = end
@@ -266,9 +270,12 @@ def bounded_hierarchy(
     for k in range(1, len(chain)):
         start, end = spans[k]
         Ak = np.ascontiguousarray(A[start:end])
-        if not _level(Ak, b[start:end], damping[k], x, chain[k], lb, ub, side, False):
+        settled = _level(
+            Ak, b[start:end], damping[k], x, chain[k], lb, ub, side, False, products[k]
+        )
+        if not settled:
             status = NOT_SETTLED
-    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True):
+    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True, Z):
         status = NOT_SETTLED  # the posture level: A = I, undamped, the last
     for i in range(n):
         x[i] = min(max(x[i], lb[i]), ub[i])
