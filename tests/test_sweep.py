@@ -164,6 +164,24 @@ def test_a_sweep_on_a_loopback_cluster_equals_single_runs(cluster: Cluster, tmp_
     assert resumed[:2] == rows[:2] and [r["status"] for r in resumed] == [r["status"] for r in rows]
 
 
+def test_an_interrupted_sweep_keeps_its_rows_for_resume(cluster: Cluster, tmp_path: Path) -> None:
+    """Interrupted after its second row (as Ctrl-C would, from the progress callback), a
+    sweep leaves a whole table of the rows done; --resume runs only the others."""
+    path = write_sweep(tmp_path, SHORT, {"disturbance.seed": [1, 2, 3, 4, 5, 6]})
+    out = tmp_path / "table.parquet"
+
+    def interrupt(done: int, total: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep(path, out, scheduler=cluster.address, progress=interrupt)
+    assert len(table(out)) == 2
+    rest = sweep(path, out, scheduler=cluster.address, resume=True)
+    assert rest.kept == 2 and rest.ran == 4
+    assert [r["disturbance.seed"] for r in table(out)] == [1, 2, 3, 4, 5, 6]
+
+
 def test_a_fall_in_sim_mode_is_a_failed_row(cluster: Cluster, tmp_path: Path) -> None:
     grid = {"options.push": ["0,10@0.2:0.1", "0,400@0.2:0.2"]}
     path = write_sweep(tmp_path, STAND, grid, mode="sim")

@@ -382,13 +382,17 @@ def sweep(
         n_workers = len(client.scheduler_info()["workers"])
         last = time.perf_counter()
         completed = as_completed(futures)  # type: ignore[no-untyped-call]
-        for done, future in enumerate(completed, start=1):
-            results[futures[future]] = future.result()
-            if progress is not None:
-                progress(kept + done, len(points))
-            if time.perf_counter() - last > CHECKPOINT_S:
-                write_table(out, table_rows(keys, points, results), keys)
-                last = time.perf_counter()
+        try:
+            for done, future in enumerate(completed, start=1):
+                results[futures[future]] = future.result()
+                if progress is not None:
+                    progress(kept + done, len(points))
+                if time.perf_counter() - last > CHECKPOINT_S:
+                    write_table(out, table_rows(keys, points, results), keys)
+                    last = time.perf_counter()
+        except BaseException:  # interrupted (Ctrl-C, SIGTERM): the rows done, for --resume
+            write_table(out, table_rows(keys, points, results), keys)
+            raise
     finally:
         client.close()
         if cluster is not None:
