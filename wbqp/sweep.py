@@ -195,17 +195,23 @@ def load_sweep(path: Path) -> Sweep:
                     f"{value!r} ({exc.found})",
                     f"a value of that field: {exc.expected}",
                 ) from None
-    sweep = Sweep(path, spec, task_path, task_data)
-    for point in sweep.points() if any(k.startswith(OPTIONS) for k in spec.grid) else [()]:
-        options = sweep.options(point) if point else spec.options.model_dump()
-        if spec.mode == "sim":
-            from wbqp.sim.loop import Push
+    pushes = [*spec.options.push]
+    for value in spec.grid.get(f"{OPTIONS}push", []):
+        pushes += _option(f"{OPTIONS}push", value)
+    if spec.mode == "sim":
+        from wbqp.sim.loop import Push
 
-            for push in options["push"]:
-                Push.parse(push)
-        elif options["push"] or options["open_loop"] or options["timestep"] is not None:
-            raise SweepFileError(path, "options", "sim options in a run sweep", "mode: sim")
-    return sweep
+        for push in pushes:
+            Push.parse(push)
+    elif (
+        pushes
+        or spec.options.open_loop
+        or spec.options.timestep is not None
+        or any(spec.grid.get(f"{OPTIONS}open_loop", []))
+        or any(v is not None for v in spec.grid.get(f"{OPTIONS}timestep", []))
+    ):
+        raise SweepFileError(path, "options", "sim options in a run sweep", "mode: sim")
+    return Sweep(path, spec, task_path, task_data)
 
 
 def run_point(

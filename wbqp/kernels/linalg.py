@@ -92,13 +92,19 @@ def well_conditioned(G: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 @njit(cache=True)
+def gram_damping(G: np.ndarray, L: np.ndarray) -> float:
+    """lambda^2 for the Gram matrix G = J J^T (module docstring); L is scratch (it is left
+    holding the factor of G - SIGMA_SAFE^2 I when that exists)."""
+    if cholesky_into(G, -SIGMA2, L):
+        return 0.0
+    return singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0)))
+
+
+@njit(cache=True)
 def damped_factor_into(G: np.ndarray, L: np.ndarray) -> float:
     """lambda^2 for the Gram matrix G = J J^T (module docstring), and L (in place) the
     Cholesky factor of G + lambda^2 I."""
-    if cholesky_into(G, -SIGMA2, L):
-        cholesky_into(G, 0.0, L)
-        return 0.0
-    lam2 = singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0)))
+    lam2 = gram_damping(G, L)
     cholesky_into(G, lam2, L)
     return lam2
 

@@ -36,30 +36,20 @@ import numpy as np
 from numba import njit
 
 from wbqp.kernels.linalg import (
-    SIGMA2,
     cholesky_into,
-    cholesky_solve_into,
+    cholesky_solve,
     gram,
+    gram_damping,
     mv,
     nullspace_qr,
     singular_damping,
 )
-from wbqp.solvers.hierarchy import RANK_TOL
+from wbqp.solvers.hierarchy import svd_rank
 
 SETTLED, NOT_SETTLED = 0, 1  # bounded_hierarchy's status
 MAX_ITERATIONS = 100  # steps on one level
 MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
 PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: use the SVD
-
-
-@njit(cache=True)
-def _rank(s: np.ndarray) -> int:
-    """The number of singular values s (descending) over RANK_TOL relative."""
-    rank = 0
-    for value in s:
-        if value > RANK_TOL * max(1.0, s[0]):
-            rank += 1
-    return rank
 
 
 @njit(cache=True)
@@ -80,9 +70,8 @@ def _cholesky(G: np.ndarray, shift: float) -> tuple[np.ndarray, bool]:
 
 @njit(cache=True)
 def _solve(L: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    z = rhs.reshape(-1, 1).copy()
-    cholesky_solve_into(L, z)
-    return z[:, 0]
+    """(L L^T)^-1 rhs for a vector rhs."""
+    return cholesky_solve(L, rhs.reshape(-1, 1))[:, 0]
 
 
 @njit(cache=True)
@@ -96,7 +85,7 @@ def _within(Z: np.ndarray, M: np.ndarray) -> np.ndarray:
         if full:
             return ZN
     _, s, Vt = np.linalg.svd(M)
-    return np.ascontiguousarray(Z @ np.ascontiguousarray(Vt[_rank(s) :].T))
+    return np.ascontiguousarray(Z @ np.ascontiguousarray(Vt[svd_rank(s) :].T))
 
 
 @njit(cache=True)
@@ -108,13 +97,9 @@ def _damping(M: np.ndarray, Z: np.ndarray) -> tuple[float, np.ndarray]:
     if 0 < m <= d:
         ZN, full = nullspace_qr(M, Z)
         if full:
-            G = gram(M)
-            L = np.zeros((m, m))
-            if cholesky_into(G, -SIGMA2, L):
-                return 0.0, ZN
-            return singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0))), ZN
+            return gram_damping(gram(M), np.zeros((m, m))), ZN
     _, s, Vt = np.linalg.svd(M)
-    rank = _rank(s)
+    rank = svd_rank(s)
     lam2 = singular_damping(s[rank - 1]) if rank else 0.0
     return lam2, np.ascontiguousarray(Z @ np.ascontiguousarray(Vt[rank:].T))
 
@@ -137,7 +122,7 @@ def _step(M: np.ndarray, r: np.ndarray, lam2: float, y0: np.ndarray) -> np.ndarr
         if ok:
             return _solve(L, mv(Mt, r) - lam2 * y0)
     _, s, Vt = np.linalg.svd(M)
-    rank = _rank(s)
+    rank = svd_rank(s)
     coef = mv(Vt, mv(Mt, r) - lam2 * y0)
     y = np.zeros(d)
     for i in range(len(coef)):

@@ -39,6 +39,16 @@ RANK_TOL = 1e-9  # relative singular-value cut of the nullspace projections
 
 
 @njit(cache=True)
+def svd_rank(s: np.ndarray) -> int:
+    """The number of singular values s (descending) over RANK_TOL relative."""
+    rank = 0
+    for value in s:
+        if value > RANK_TOL * max(1.0, s[0]):
+            rank += 1
+    return rank
+
+
+@njit(cache=True)
 def qp_stack(
     Jf: np.ndarray,
     Jcom: np.ndarray,
@@ -144,10 +154,7 @@ def damped_hierarchy(
             Ak, bk = np.eye(n), x_posture
         start = end
         U, s, Vt = np.linalg.svd(np.ascontiguousarray(Ak) @ Z)
-        rank = 0
-        for value in s:
-            if value > RANK_TOL * max(1.0, s[0]):
-                rank += 1
+        rank = svd_rank(s)
         lam2 = singular_damping(s[rank - 1]) if rank else 0.0
         coef = np.ascontiguousarray(U[:, :rank].T) @ (bk - mv(Ak, x))
         for i in range(rank):
