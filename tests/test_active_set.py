@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from wbqp.controller import Controller
+from wbqp.kernels.linalg import lq_columns, reflect
 from wbqp.roles import N_SLOTS
-from wbqp.solvers.active_set import SETTLED, bounded_hierarchy
+from wbqp.solvers.active_set import SETTLED, UNSURE, _lq_search, _spans, bounded_hierarchy
 from wbqp.solvers.backends import make_backend
 from wbqp.solvers.hierarchy import INSIDE, damped_hierarchy
 from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
@@ -161,3 +162,48 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
             np.testing.assert_allclose(x, cold, atol=1e-9)
             warmed += 1
     assert warmed > 3
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_lq_columns_factorises_the_chosen_columns(seed: int) -> None:
+    """A[:, cols] = L Q^T with Q orthogonal (from the reflections, both ways) and L lower
+    trapezoidal, more rows than columns included; dependent rows are refused (-1)."""
+    rng = np.random.default_rng(seed)
+    for m, n in ((5, 9), (9, 9), (12, 7)):
+        A = rng.normal(size=(m, n))
+        cols = np.sort(rng.choice(n, size=n - 2, replace=False))
+        L, V, beta, rank = lq_columns(A, cols)
+        f = len(cols)
+        assert rank == min(m, f)
+        Qt = np.column_stack([reflect(V, beta, rank, np.eye(f)[:, j], True) for j in range(f)])
+        Q = np.column_stack([reflect(V, beta, rank, np.eye(f)[:, j], False) for j in range(f)])
+        np.testing.assert_allclose(Q @ Qt, np.eye(f), atol=1e-12)
+        np.testing.assert_allclose(Q, Qt.T, atol=1e-12)
+        np.testing.assert_allclose(L @ Q.T, A[:, cols], atol=1e-12)
+        assert np.all(np.triu(L[:rank, :rank], 1) == 0.0) and np.all(L[:rank, rank:] == 0.0)
+    A = rng.normal(size=(4, 8))
+    A[2] = 2.0 * A[0] - A[1]
+    assert lq_columns(A, np.arange(8))[3] == -1
+
+
+def test_the_two_searches_agree() -> None:
+    """The LQ search (part 1) decides most random problems, damped ones among them, and its
+    rates equal the level-by-level search's (part 2) to 1e-9; it leaves the rank-deficient
+    ones (a repeated row) to part 2."""
+    rng = np.random.default_rng(7)
+    decided = damped = 0
+    for trial in range(400):
+        A, b, ends, xp, lb, ub = problem = random_problem(rng)
+        if trial % 2 and ends[0] > 1:  # two rows of the first level nearly parallel: damped
+            A[1] = A[0] + 3e-3 * rng.normal(size=A.shape[1])
+        x, _, status = _lq_search(A, b, _spans(ends), xp, lb, ub, COLD)
+        if np.linalg.matrix_rank(A[: ends[-1]]) < min(ends[-1], A.shape[1]):
+            assert status == UNSURE
+        if status == UNSURE:
+            continue
+        reference, _, reference_status = bounded_hierarchy(*problem, COLD, True)
+        assert status == reference_status == SETTLED
+        np.testing.assert_allclose(np.clip(x, lb, ub), reference, atol=1e-9)
+        decided += 1
+        damped += any(Reference().solve(problem)[2])
+    assert decided > 250 and damped > 10

@@ -4,21 +4,32 @@ the nullspace of the levels above.
 
 Level k minimises ||A_k x - b_k||^2 + lambda_k^2 ||x - x_{k-1}||^2 (lambda_k the damping of
 wbqp.solvers.hierarchy, zero away from singularities) with the levels above held at what
-they achieved and lb <= x <= ub; the posture level x = x_posture is last. With Z_k an
-orthonormal basis of the directions the levels above leave free (the nullspace chain of
-`damped_hierarchy`), the level moves x within Z_k, from x_{k-1}, which is feasible:
+they achieved and lb <= x <= ub; the posture level x = x_posture is last. The level moves
+x, from x_{k-1}, which is feasible, within D: the directions the levels above leave free
+that keep the rates W held on a bound there:
 
-  1. with W the rates held on a bound, D = the directions of Z_k that keep them there
-     (Z_k times the nullspace of Z_k's rows W); the step p = D y, y the damped least-squares
-     solution of A_k D y = b_k - A_k x;
+  1. the step p = D y, y the damped least-squares solution of A_k D y = b_k - A_k x;
   2. a step that would cross the bound of a free rate is cut there, and that rate joins W;
-  3. at the optimum on D, the multipliers of the held rates solve Z_k[W]^T mu = Z_k^T g
-     (g the level's gradient): a held rate whose multiplier has the wrong sign (mu_i < 0 on
-     a lower bound, > 0 on an upper) leaves W, the largest first; none: the level is done.
+  3. at the optimum on D, the multipliers mu of the held rates (g = A_<k^T nu + E_W mu, g
+     the level's gradient): a held rate whose multiplier has the wrong sign (mu_i < 0 on a
+     lower bound, > 0 on an upper) leaves W, the largest first; none: the level is done.
 
 Each level's objective falls at every step, so the search ends; W passes from level to
 level. A search that exceeds MAX_ITERATIONS steps on a level says so (NOT_SETTLED) and the
-caller runs the cascade on a QP backend instead.
+caller runs the cascade on a QP backend instead. D is represented in one of two ways:
+
+  - part 1, `_lq_search`: A's columns of the free rates F factorised A[:, F] = L Q^T
+    (`wbqp.kernels.linalg.lq_columns`, refactorised when W changes). Level k's rows are
+    s:e; with every row above pivoted, D = Q[:, s:], A_k D = L[s:e, s:] and nu solves
+    L[:s, :s]^T nu = (Q^T g_F)[:s], a triangular system. A held rate whose multiplier at
+    an undamped level's optimum has the right sign stays held below (every point that
+    keeps that level's optimum has it on its bound), so its multiplier is not needed again;
+    Where the rows above use up the free rates, nu is not unique, and the multipliers are
+    part 2's, with Z_k from the LQ of all the columns. Where a row has no pivot (a level
+    rank-deficient) it leaves the tick to part 2;
+  - part 2, `_level_by_level`: the nullspace chain Z_k of `damped_hierarchy` (SVD where a
+    level is rank-deficient), D = Z_k times the nullspace of Z_k's rows W, and the
+    multipliers from Z_k[W]^T mu = Z_k^T g in least squares.
 
 Warm start: where no level is damped the optimum is unique, and the search starts on the
 bounds the previous tick's solution held (`warm`): that changes only how many steps it
@@ -36,17 +47,21 @@ import numpy as np
 from numba import njit
 
 from wbqp.kernels.linalg import (
+    SIGMA2,
     cholesky_into,
     cholesky_solve,
     gram,
     gram_damping,
+    lq_columns,
     mv,
     nullspace_qr,
+    reflect,
     singular_damping,
 )
 from wbqp.solvers.hierarchy import svd_rank
 
 SETTLED, NOT_SETTLED = 0, 1  # bounded_hierarchy's status
+UNSURE = 2  # _lq_search's: `_level_by_level` decides
 MAX_ITERATIONS = 100  # steps on one level
 MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
 PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: use the SVD
@@ -210,7 +225,231 @@ def _level(
 
 
 @njit(cache=True)
-def bounded_hierarchy(
+def _spans(ends: np.ndarray) -> np.ndarray:
+    """The row spans (start, end) of the nonempty levels of `ends`."""
+    spans = np.zeros((len(ends), 2), dtype=np.int64)
+    count, start = 0, 0
+    for end in ends:
+        if end > start:
+            spans[count, 0], spans[count, 1] = start, end
+            count += 1
+            start = end
+    return spans[:count]
+
+
+@njit(cache=True)
+def _start(lb: np.ndarray, ub: np.ndarray, warm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The searches' first point: each rate at 0, or its nearest bound, or the bound `warm`
+    (when given) holds it on; and the side of each."""
+    n = len(lb)
+    x = np.zeros(n)
+    side = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        x[i] = min(max(0.0, lb[i]), ub[i])
+        if len(warm) == n and warm[i] != 0 and lb[i] < ub[i]:
+            side[i] = warm[i]
+            x[i] = lb[i] if warm[i] < 0 else ub[i]
+        elif x[i] == lb[i] and lb[i] > 0.0:
+            side[i] = -1
+        elif x[i] == ub[i] and ub[i] < 0.0:
+            side[i] = 1
+    return x, side
+
+
+@njit(cache=True)
+def _lq_damping(L: np.ndarray, spans: np.ndarray, rank: int) -> np.ndarray:
+    """Each level's damping lambda^2 (then the posture level's, 0), -1 for a level with no
+    freedom left, from `lq_columns(A, all columns)` = (L, .., rank): `damped_hierarchy`'s
+    (a level's singular values in what the levels above leave free are those of its
+    pivoted block L[s:e, s:s+r])."""
+    damping = np.zeros(len(spans) + 1)
+    for k in range(len(spans)):
+        s, e = spans[k, 0], spans[k, 1]
+        r = min(e, rank) - s
+        if r <= 0:
+            damping[k] = -1.0
+        else:
+            G = gram(np.ascontiguousarray(L[s:e, s : s + r].T))
+            damping[k] = gram_damping(G, np.zeros(G.shape))
+    if rank == L.shape[1]:
+        damping[-1] = -1.0
+    return damping
+
+
+@njit(cache=True)
+def _safe(L: np.ndarray, spans: np.ndarray, rank: int) -> bool:
+    """Whether every level of `lq_columns(A, cols)` = (L, .., rank) is square (met exactly)
+    with no singular value under SIGMA_SAFE. Then no level of A (all columns) is damped:
+    its singular values are no smaller (a level's directions on the columns `cols` are
+    some of those on all)."""
+    for k in range(len(spans)):
+        s, e = spans[k, 0], spans[k, 1]
+        if e > rank:
+            return False
+        G = gram(np.ascontiguousarray(L[s:e, s:e].T))
+        if not cholesky_into(G, -SIGMA2, np.zeros(G.shape)):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _back_substitute(L: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """nu with L[:s, :s]^T nu = c, s = len(c), L lower triangular there."""
+    s = len(c)
+    nu = c.copy()
+    for i in range(s - 1, -1, -1):
+        t = nu[i]
+        for j in range(i + 1, s):
+            t -= L[j, i] * nu[j]
+        nu[i] = t / L[i, i]
+    return nu
+
+
+@njit(cache=True)
+def _lq_search(
+    A: np.ndarray,
+    b: np.ndarray,
+    spans: np.ndarray,
+    x_posture: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    warm: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """`bounded_hierarchy` on LQ factorisations of the free rates' columns (module
+    docstring, part 1). Returns x, side and SETTLED, NOT_SETTLED or UNSURE (a level
+    rank-deficient, or a held rate's multiplier ambiguous: `_level_by_level` decides)."""
+    n, m = A.shape[1], A.shape[0]
+    nlev = len(spans)
+    x, side = _start(lb, ub, warm)
+    free = np.flatnonzero(side == 0)
+    L, V, beta, rank = lq_columns(A, free)
+    V0, beta0, rank0 = V, beta, rank  # all the columns' factorisation, once made
+    if len(free) == n:
+        if rank < 0:
+            return x, side, UNSURE
+        damping = _lq_damping(L, spans, rank)
+    elif rank >= 0 and _safe(L, spans, rank):
+        damping = np.zeros(nlev + 1)
+        rank0 = -1
+    else:  # the dampings are those without bounds
+        L0, V0, beta0, rank0 = lq_columns(A, np.arange(n))
+        if rank0 < 0:
+            return x, side, UNSURE
+        damping = _lq_damping(L0, spans, rank0)
+        if np.max(damping) > 0.0:  # damped: from x = 0 (docstring), not the warm start
+            x, side = _start(lb, ub, np.zeros(0, dtype=np.int64))
+            free = np.flatnonzero(side == 0)
+            L, V, beta, rank = lq_columns(A, free)
+    held = np.flatnonzero(side != 0)
+    decided = lb >= ub  # a held rate whose multiplier has the right sign on a level above
+    status = SETTLED
+    for k in range(nlev + 1):
+        lam2 = damping[k]
+        if lam2 < 0.0:  # no freedom left without bounds: the level is not solved
+            continue
+        s, e = (spans[k, 0], spans[k, 1]) if k < nlev else (m, m)
+        start = x.copy()
+        settled = False
+        for _ in range(MAX_ITERATIONS):
+            if rank < 0:
+                return x, side, UNSURE
+            f = len(free)
+            drift = reflect(V, beta, rank, (x - start)[free], True) if lam2 > 0.0 else x[:0]
+            if s < f:  # step 1 in D = Q[:, s:], damped towards the level's start
+                z = np.zeros(f)
+                if k == nlev:
+                    z[s:] = reflect(V, beta, rank, (x_posture - x)[free], True)[s:]
+                else:
+                    r = min(e, rank) - s
+                    M = np.ascontiguousarray(L[s:e, s : s + r])
+                    Mt = np.ascontiguousarray(M.T)
+                    rhs = mv(Mt, b[s:e] - mv(A[s:e], x))
+                    if lam2 > 0.0:
+                        rhs -= lam2 * drift[s : s + r]
+                        z[s + r :] = -drift[s + r :]
+                    G, ok = _cholesky(gram(Mt), lam2)
+                    if not ok:
+                        return x, side, UNSURE
+                    z[s : s + r] = _solve(G, rhs)
+                p = reflect(V, beta, rank, z, False)
+                alpha, block, to = 1.0, -1, 0  # step 2
+                for h in range(f):
+                    i = free[h]
+                    if p[h] < 0.0 and x[i] + p[h] < lb[i]:
+                        a = (lb[i] - x[i]) / p[h]
+                        if a < alpha:
+                            alpha, block, to = a, i, -1
+                    elif p[h] > 0.0 and x[i] + p[h] > ub[i]:
+                        a = (ub[i] - x[i]) / p[h]
+                        if a < alpha:
+                            alpha, block, to = a, i, 1
+                alpha = max(alpha, 0.0)
+                for h in range(f):
+                    x[free[h]] += alpha * p[h]
+                if block >= 0:
+                    side[block] = to
+                    x[block] = lb[block] if to < 0 else ub[block]
+                    free = np.flatnonzero(side == 0)
+                    held = np.flatnonzero(side != 0)
+                    L, V, beta, rank = lq_columns(A, free)
+                    continue
+            if np.all(decided[held]):
+                settled = True
+                break
+            if k == nlev:  # step 3: the level's gradient g
+                g = x - x_posture
+            else:
+                error = mv(A[s:e], x) - b[s:e]
+                g = mv(np.ascontiguousarray(A[s:e].T), error)
+                if lam2 > 0.0:
+                    g += lam2 * (x - start)
+            tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
+            unique = s <= rank
+            if unique:  # nu from the triangle: L[:s, :s]^T nu = (Q^T g_F)[:s]
+                if k == nlev:
+                    c = reflect(V, beta, rank, g[free], True)[:s]
+                else:
+                    c = mv(np.ascontiguousarray(L[s:e, :s].T), error)
+                    if lam2 > 0.0:
+                        c += lam2 * reflect(V, beta, rank, (x - start)[free], True)[:s]
+                nu = _back_substitute(L, c)
+                for i in held:
+                    for row in range(s):
+                        g[i] -= A[row, i] * nu[row]
+                mu = side[held] * g[held]
+            else:  # the free rates ran out above: Z[W]^T mu = Z^T g, Z = Q0[:, s:] (part 2)
+                if rank0 < 0:
+                    V0, beta0, rank0 = lq_columns(A, np.arange(n))[1:]
+                    if rank0 < 0:
+                        return x, side, UNSURE
+                Z = np.empty((n, n - s))
+                for j in range(n - s):
+                    unit = np.zeros(n)
+                    unit[s + j] = 1.0
+                    Z[:, j] = reflect(V0, beta0, rank0, unit, False)
+                mu = side[held] * _multipliers(
+                    np.ascontiguousarray(Z[held]), mv(np.ascontiguousarray(Z.T), g)
+                )
+            worst, most = -1, tol
+            for j in range(len(held)):
+                if not decided[held[j]] and mu[j] > most:
+                    worst, most = held[j], mu[j]
+            if worst < 0:  # the level's optimum: its strictly held rates stay held below
+                for j in range(len(held)):  # (not where damped: that term leaves A_k x)
+                    decided[held[j]] |= unique and lam2 == 0.0 and mu[j] < -tol
+                settled = True
+                break
+            side[worst] = 0
+            free = np.flatnonzero(side == 0)
+            held = np.flatnonzero(side != 0)
+            L, V, beta, rank = lq_columns(A, free)
+        if not settled:
+            status = NOT_SETTLED
+    return x, side, status
+
+
+@njit(cache=True)
+def _level_by_level(
     A: np.ndarray,
     b: np.ndarray,
     ends: np.ndarray,
@@ -219,10 +458,7 @@ def bounded_hierarchy(
     ub: np.ndarray,
     warm: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """The levels A[ends[k-1]:ends[k]] x = b, then x = x_posture, in strict priority within
-    lb <= x <= ub (module docstring). `warm`: the sides of an earlier solution (below), or
-    empty. Returns x, the side of each rate at the optimum (-1 on its lower bound, +1 on its
-    upper, 0 free) and the status."""
+    """`bounded_hierarchy` level by level (module docstring, part 2)."""
     n = A.shape[1]
     Z = np.eye(n)  # the nullspace chain first: each level's rows, damping and directions
     chain, damping, spans = [Z], [0.0], [(0, 0)]  # (a first entry that types the lists)
@@ -239,18 +475,8 @@ def bounded_hierarchy(
         spans.append((start, end))
         start = end
         Z = ZN
-    x = np.zeros(n)
-    side = np.zeros(n, dtype=np.int64)
     damped = max(damping) > 0.0
-    for i in range(n):  # from 0, or its nearest bound, or the warm start's bound
-        x[i] = min(max(0.0, lb[i]), ub[i])
-        if len(warm) == n and not damped and warm[i] != 0 and lb[i] < ub[i]:
-            side[i] = warm[i]
-            x[i] = lb[i] if warm[i] < 0 else ub[i]
-        elif x[i] == lb[i] and lb[i] > 0.0:
-            side[i] = -1
-        elif x[i] == ub[i] and ub[i] < 0.0:
-            side[i] = 1
+    x, side = _start(lb, ub, warm if not damped else np.zeros(0, dtype=np.int64))
     status = SETTLED
     for k in range(1, len(chain)):
         start, end = spans[k]
@@ -262,6 +488,30 @@ def bounded_hierarchy(
             status = NOT_SETTLED
     if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True, Z):
         status = NOT_SETTLED  # the posture level: A = I, undamped, the last
-    for i in range(n):
+    return x, side, status
+
+
+@njit(cache=True)
+def bounded_hierarchy(
+    A: np.ndarray,
+    b: np.ndarray,
+    ends: np.ndarray,
+    x_posture: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    warm: np.ndarray,
+    level_by_level: bool = False,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The levels A[ends[k-1]:ends[k]] x = b, then x = x_posture, in strict priority within
+    lb <= x <= ub (module docstring). `warm`: the sides of an earlier solution (below), or
+    empty; `level_by_level`: skip the search over all levels at once. Returns x, the side of
+    each rate at the optimum (-1 on its lower bound, +1 on its upper, 0 free) and the
+    status."""
+    status = UNSURE
+    if not level_by_level:
+        x, side, status = _lq_search(A, b, _spans(ends), x_posture, lb, ub, warm)
+    if status == UNSURE:
+        x, side, status = _level_by_level(A, b, ends, x_posture, lb, ub, warm)
+    for i in range(len(x)):
         x[i] = min(max(x[i], lb[i]), ub[i])
     return x, side, status
