@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from wbqp.controller import Controller
-from wbqp.kernels.linalg import lq_columns, reflect
+from wbqp.kernels.linalg import gram_cholesky
 from wbqp.roles import N_SLOTS
-from wbqp.solvers.active_set import SETTLED, UNSURE, _lq_search, _spans, bounded_hierarchy
+from wbqp.solvers.active_set import SETTLED, UNSURE, _gram_search, _spans, bounded_hierarchy
 from wbqp.solvers.backends import make_backend
 from wbqp.solvers.hierarchy import INSIDE, damped_hierarchy
 from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
@@ -47,15 +47,18 @@ class Reference:
         return QpSolver._cascade(self, levels, damping, lb, ub), levels, damping  # type: ignore[arg-type]
 
 
-def random_problem(rng: np.random.Generator) -> Problem:
+def random_problem(rng: np.random.Generator, damped: bool = False) -> Problem:
     """Up to four levels of 1-7 rows on 4-13 rates, feasible or not (more rows than the
     rates left), sometimes rank-deficient (a repeated row), bounds around the unbounded
-    solution, sometimes one exactly at it (degenerate)."""
+    solution, sometimes one exactly at it (degenerate). `damped`: two rows of the first
+    level nearly parallel, where it has two (its smallest singular value ~1e-3)."""
     n = int(rng.integers(4, 14))
     sizes = rng.integers(1, 8, size=int(rng.integers(1, 5)))
     A = rng.normal(size=(int(sizes.sum()), n))
     if rng.random() < 0.3:
         A[-1] = A[0]
+    if damped and sizes[0] > 1:
+        A[1] = A[0] + 3e-3 * rng.normal(size=n)
     b = rng.normal(size=len(A))
     ends = np.cumsum(sizes).astype(np.int64)
     xp = 0.3 * rng.normal(size=n)
@@ -88,34 +91,39 @@ def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray) -> None:
     """x within the bounds to 1e-9, and lexicographically no worse than the cascade on
     proxsuite (1e-10) and on daqp: every level's residual equal to 1e-6, unless a backend
     left a level above short of its optimum (proxsuite by its tolerance, 2e-8, which frees
-    the levels below by up to 1e-5; daqp on some near-degenerate ticks)."""
+    the levels below by up to 1e-5; daqp on some near-degenerate ticks). A backend's answer
+    that crosses a bound by over 1e-9 solved a wider problem and is not compared (daqp's
+    do, by up to 1e-6, on some random damped ones); proxsuite's always is."""
     _, _, _, _, lb, ub = problem
     assert np.all(x >= lb - 1e-9) and np.all(x <= ub + 1e-9)
-    compared = 0
     for backend in ("proxsuite", "daqp"):
         reference, levels, _ = Reference(backend).solve(problem)
-        if reference is not None:
+        within = reference is not None and np.all(reference >= lb - 1e-9)
+        if within and np.all(reference <= ub + 1e-9):
             assert lexicographically_no_worse(x, reference, levels), backend
-            compared += 1
-    assert compared
+        else:
+            assert backend == "daqp"
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
-    """Random problems whose levels need no damping (damped ones are near-singular: their
-    optimum is ill-conditioned and the backends disagree among themselves)."""
+    """Random problems, half of them damped, cold and warm-started from a random side."""
     rng = np.random.default_rng(seed)
-    checked = 0
-    for _ in range(150):
-        problem = random_problem(rng)
+    checked = damped = 0
+    for trial in range(150):
+        problem = random_problem(rng, damped=trial % 2 == 1)
         reference, _, damping = Reference().solve(problem)
-        if any(damping) or reference is None:
+        if reference is None:
             continue
         x, _, status = bounded_hierarchy(*problem, COLD)
-        assert status == SETTLED
+        warm = rng.integers(-1, 2, size=len(x))
+        x_warm, _, warm_status = bounded_hierarchy(*problem, warm)
+        assert status == warm_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
+        assert_equal_to_the_cascade(problem, x_warm)
         checked += 1
-    assert checked > 100
+        damped += any(damping)
+    assert checked > 100 and damped > 30
 
 
 def recorded(path: Path) -> list[Problem]:
@@ -144,11 +152,12 @@ def recorded(path: Path) -> list[Problem]:
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
 def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
     """Every third tick, cold and warm-started from the tick before's sides: both equal the
-    cascade; where no level is damped (the optimum unique) they are the same rates."""
+    cascade, and they are the same rates, damped ticks included (the damping's anchor is
+    the level above's least-norm optimum, wherever the search starts)."""
     problems = recorded(TASKS / f"{name}.yaml")
     assert len(problems) > 20
     warm = COLD
-    warmed = 0
+    warmed = damped = 0
     for before, problem in zip(problems[::3], problems[1::3], strict=False):
         warm = bounded_hierarchy(*before, warm)[1]
         x, side, status = bounded_hierarchy(*problem, warm)
@@ -158,52 +167,59 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
         assert_equal_to_the_cascade(problem, cold)
         _, _, _, _, lb, ub = problem
         assert np.all(x[side < 0] == lb[side < 0]) and np.all(x[side > 0] == ub[side > 0])
-        if not any(Reference().solve(problem)[2]) and np.any(warm):
+        if np.any(warm):
             np.testing.assert_allclose(x, cold, atol=1e-9)
             warmed += 1
-    assert warmed > 3
+            damped += any(Reference().solve(problem)[2])
+    assert warmed > 3 and (damped > 0 or name == "deep_squat")
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_lq_columns_factorises_the_chosen_columns(seed: int) -> None:
-    """A[:, cols] = L Q^T with Q orthogonal (from the reflections, both ways) and L lower
-    trapezoidal, more rows than columns included; dependent rows are refused (-1)."""
+def test_gram_cholesky_is_the_lq_factor(seed: int) -> None:
+    """gram_cholesky(J J^T) is J's LQ factor L (J = L Q^T, Q orthonormal: L's pivoted rows
+    solve for Q), more rows than columns included; dependent rows are refused (-1)."""
     rng = np.random.default_rng(seed)
-    for m, n in ((5, 9), (9, 9), (12, 7)):
-        A = rng.normal(size=(m, n))
-        cols = np.sort(rng.choice(n, size=n - 2, replace=False))
-        L, V, beta, rank = lq_columns(A, cols)
-        f = len(cols)
+    for m, f in ((5, 9), (9, 9), (12, 7)):
+        J = rng.normal(size=(m, f))
+        L, rank = gram_cholesky(J @ J.T, f)
         assert rank == min(m, f)
-        Qt = np.column_stack([reflect(V, beta, rank, np.eye(f)[:, j], True) for j in range(f)])
-        Q = np.column_stack([reflect(V, beta, rank, np.eye(f)[:, j], False) for j in range(f)])
-        np.testing.assert_allclose(Q @ Qt, np.eye(f), atol=1e-12)
-        np.testing.assert_allclose(Q, Qt.T, atol=1e-12)
-        np.testing.assert_allclose(L @ Q.T, A[:, cols], atol=1e-12)
-        assert np.all(np.triu(L[:rank, :rank], 1) == 0.0) and np.all(L[:rank, rank:] == 0.0)
-    A = rng.normal(size=(4, 8))
-    A[2] = 2.0 * A[0] - A[1]
-    assert lq_columns(A, np.arange(8))[3] == -1
+        assert np.all(np.triu(L, 1) == 0.0) and np.all(L[:, rank:] == 0.0)
+        Q = np.linalg.solve(L[:rank, :rank], J[:rank]).T  # J[:rank] = L[:rank, :rank] Q^T
+        np.testing.assert_allclose(Q.T @ Q, np.eye(rank), atol=1e-10)
+        if rank == f:
+            np.testing.assert_allclose(L[:, :f] @ Q.T, J, atol=1e-10)
+        else:
+            np.testing.assert_allclose(L @ L.T, J @ J.T, atol=1e-10)
+    J = rng.normal(size=(4, 8))
+    J[2] = 2.0 * J[0] - J[1]
+    assert gram_cholesky(J @ J.T, 8)[1] == -1
 
 
 def test_the_two_searches_agree() -> None:
-    """The LQ search (part 1) decides most random problems, damped ones among them, and its
-    rates equal the level-by-level search's (part 2) to 1e-9; it leaves the rank-deficient
-    ones (a repeated row) to part 2."""
+    """The Gram search (part 1) decides most random problems, damped ones among them, and its
+    rates equal the level-by-level search's (part 2): to 1e-9 where no level is damped,
+    to the conditioning where one is; it leaves the rank-deficient ones (a repeated row)
+    to part 2."""
     rng = np.random.default_rng(7)
     decided = damped = 0
     for trial in range(400):
-        A, b, ends, xp, lb, ub = problem = random_problem(rng)
-        if trial % 2 and ends[0] > 1:  # two rows of the first level nearly parallel: damped
-            A[1] = A[0] + 3e-3 * rng.normal(size=A.shape[1])
-        x, _, status = _lq_search(A, b, _spans(ends), xp, lb, ub, COLD)
+        A, b, ends, xp, lb, ub = problem = random_problem(rng, damped=trial % 2 == 1)
+        x, _, status = _gram_search(A, b, _spans(ends), xp, lb, ub, COLD)
         if np.linalg.matrix_rank(A[: ends[-1]]) < min(ends[-1], A.shape[1]):
             assert status == UNSURE
         if status == UNSURE:
             continue
         reference, _, reference_status = bounded_hierarchy(*problem, COLD, True)
         assert status == reference_status == SETTLED
-        np.testing.assert_allclose(np.clip(x, lb, ub), reference, atol=1e-9)
+        x = np.clip(x, lb, ub)
+        _, levels, damping = Reference().solve(problem)
+        if any(damping):  # near-singular: the rates to 1e-7, each level's residual to 1e-6
+            np.testing.assert_allclose(x, reference, atol=1e-7 * (1.0 + np.max(np.abs(x))))
+            for level in levels:
+                r = np.linalg.norm(level.A @ reference - level.b)
+                assert abs(np.linalg.norm(level.A @ x - level.b) - r) <= 1e-6 * (1.0 + r)
+            damped += 1
+        else:
+            np.testing.assert_allclose(x, reference, atol=1e-9)
         decided += 1
-        damped += any(Reference().solve(problem)[2])
-    assert decided > 250 and damped > 10
+    assert decided > 250 and damped > 100

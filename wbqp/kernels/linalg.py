@@ -29,6 +29,7 @@ def singular_damping(s_min: float) -> float:
 
 SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
 RANK_TOL_QR = 1e-9  # relative pivot under which `nullspace_qr` calls a matrix rank-deficient
+GRAM_PIVOT_TOL = 1e-10  # `gram_cholesky`: a pivot^2 under this, relative to its diagonal
 
 
 FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/inf assumptions)
@@ -254,65 +255,26 @@ def nullspace_qr(B: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 @njit(cache=True, fastmath=FAST)
-def lq_columns(A: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """A[:, cols] = L Q^T by Householder reflections from the right, row by row, without
-    pivoting: L (m x f) lower trapezoidal; reflection r (I - beta_r v_r v_r^T, v_r in
-    V[r, r:]) puts row j's pivot in column r. Rows after the f-th pivot have none (their
-    entries are in Q's coordinates). Returns L, V, beta and the number of pivots, or -1 when
-    a row has none left over RANK_TOL_QR relative (the rows are dependent: no pivoting here)."""
-    m, f = A.shape[0], len(cols)
-    L = np.empty((m, f))
-    largest = 1.0
-    for i in range(m):
-        norm2 = 0.0
-        for j in range(f):
-            L[i, j] = A[i, cols[j]]
-            norm2 += L[i, j] * L[i, j]
-        largest = max(largest, norm2)
-    tiny = RANK_TOL_QR * np.sqrt(largest)
-    V = np.zeros((f, f))
-    beta = np.zeros(f)
-    r = 0
+def gram_cholesky(G: np.ndarray, f: int) -> tuple[np.ndarray, int]:
+    """L with L L^T = G, the Gram matrix J J^T of a J with f columns: the L of J's LQ
+    factorisation J = L Q^T (Q orthonormal) without pivoting, row by row; the rows after
+    the f-th have no pivot (L[j, :f] only). Returns L and the number of pivots, or -1 where
+    a pivot^2 is within GRAM_PIVOT_TOL of its row's diagonal (a row depends on those above,
+    to working precision: no pivoting here)."""
+    m = G.shape[0]
+    L = np.zeros((m, m))
+    rank = min(m, f)
     for j in range(m):
-        if r == f:
-            break
-        norm2 = 0.0
-        for i in range(r, f):
-            norm2 += L[j, i] * L[j, i]
-        norm = np.sqrt(norm2)
-        if norm <= tiny:
-            return L, V, beta, -1
-        alpha = -norm if L[j, r] >= 0.0 else norm
-        for i in range(r, f):
-            V[r, i] = L[j, i]
-        V[r, r] -= alpha
-        vnorm2 = norm2 - L[j, r] * L[j, r] + V[r, r] * V[r, r]
-        beta[r] = 2.0 / vnorm2
-        L[j, r] = alpha
-        for i in range(r + 1, f):
-            L[j, i] = 0.0
-        for c in range(j + 1, m):
-            t = 0.0
-            for i in range(r, f):
-                t += L[c, i] * V[r, i]
-            t *= beta[r]
-            for i in range(r, f):
-                L[c, i] -= t * V[r, i]
-        r += 1
-    return L, V, beta, r
-
-
-@njit(cache=True, fastmath=FAST)
-def reflect(V: np.ndarray, beta: np.ndarray, r: int, x: np.ndarray, transpose: bool) -> np.ndarray:
-    """Q^T x (transpose) or Q x for the Q of `lq_columns` with r reflections."""
-    y = x.copy()
-    f = len(y)
-    for h in range(r):
-        j = h if transpose else r - 1 - h
-        t = 0.0
-        for i in range(j, f):
-            t += V[j, i] * y[i]
-        t *= beta[j]
-        for i in range(j, f):
-            y[i] -= t * V[j, i]
-    return y
+        for i in range(min(j, rank)):
+            t = G[j, i]
+            for k in range(i):
+                t -= L[j, k] * L[i, k]
+            L[j, i] = t / L[i, i]
+        if j < rank:
+            t = G[j, j]
+            for k in range(j):
+                t -= L[j, k] * L[j, k]
+            if not t > GRAM_PIVOT_TOL * G[j, j]:
+                return L, -1
+            L[j, j] = np.sqrt(t)
+    return L, rank

@@ -31,14 +31,12 @@ caller runs the cascade on a QP backend instead. D is represented in one of two 
     level is rank-deficient), D = Z_k times the nullspace of Z_k's rows W, and the
     multipliers from Z_k[W]^T mu = Z_k^T g in least squares.
 
-Warm start: where no level is damped the optimum is unique, and the search starts on the
-bounds the previous tick's solution held (`warm`): that changes only how many steps it
-takes. Where a level is damped (near a singularity the damping pulls towards the level
-above's solution, which is then one point of a set), the result depends on where the
-levels start: every level then steps from x = 0 (or the nearest bound), as the cascade's
-levels do (their regularisation picks the least-norm optimum). Started from the previous
-tick's bounds instead, a damped level came out 1.5 rad/s elsewhere on a tick of
-tasks/hands_out_of_reach.yaml.
+Damping (the cascade's): level k is damped towards the solution of the level before, x_{k-1}*:
+the damped level's, which is unique, or an undamped level's least-norm optimum (the point
+the cascade's regularisation picks, found by a least-norm level, A = I and b = 0, before
+the damped one), or x = 0 for the first level. So the result does not depend on where the
+search starts, and it starts on the bounds the previous tick's solution held (`warm`):
+that changes only how many steps it takes.
 """
 
 from __future__ import annotations
@@ -51,17 +49,16 @@ from wbqp.kernels.linalg import (
     cholesky_into,
     cholesky_solve,
     gram,
+    gram_cholesky,
     gram_damping,
-    lq_columns,
     mv,
     nullspace_qr,
-    reflect,
     singular_damping,
 )
 from wbqp.solvers.hierarchy import svd_rank
 
 SETTLED, NOT_SETTLED = 0, 1  # bounded_hierarchy's status
-UNSURE = 2  # _lq_search's: `_level_by_level` decides
+UNSURE = 2  # _gram_search's: `_level_by_level` decides
 MAX_ITERATIONS = 100  # steps on one level
 MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
 PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: use the SVD
@@ -170,23 +167,24 @@ def _level(
     side: np.ndarray,
     posture: bool,
     AZ: np.ndarray,
+    anchor: np.ndarray,
 ) -> bool:
     """Steps 1-3 of the module docstring on one level: x and side updated in place; whether
     the level settled. `posture`: A_k = I (the step is then D D^T r: D is orthonormal and
-    the level undamped); AZ: A_k Z, the chain's (D = Z while no rate is held)."""
+    the level undamped); AZ: A_k Z, the chain's (D = Z while no rate is held); `anchor`:
+    where the damping pulls."""
     n = len(x)
-    start = x.copy()
     for _ in range(MAX_ITERATIONS):
         held = np.flatnonzero(side != 0)
         ZW = np.ascontiguousarray(Z[held, :])
         D = _within(Z, ZW) if len(held) else Z
-        if D.shape[1] > 0:  # step 1, damped towards the level's start as the cascade is
+        if D.shape[1] > 0:  # step 1, damped towards the anchor, as the cascade is
             Dt = np.ascontiguousarray(D.T)
             if posture:
                 p = mv(D, mv(Dt, bk - x))
             else:
                 M = np.ascontiguousarray(Ak @ D) if len(held) else AZ
-                p = mv(D, _step(M, bk - mv(Ak, x), lam2, mv(Dt, x - start)))
+                p = mv(D, _step(M, bk - mv(Ak, x), lam2, mv(Dt, x - anchor)))
             alpha, block, to = 1.0, -1, 0  # step 2
             for i in range(n):
                 if side[i] == 0 and p[i] < 0.0 and x[i] + p[i] < lb[i]:
@@ -210,7 +208,7 @@ def _level(
         if posture:  # step 3
             g = x - bk
         else:
-            g = mv(np.ascontiguousarray(Ak.T), mv(Ak, x) - bk) + lam2 * (x - start)
+            g = mv(np.ascontiguousarray(Ak.T), mv(Ak, x) - bk) + lam2 * (x - anchor)
         mu = _multipliers(ZW, mv(np.ascontiguousarray(Z.T), g))
         tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
         worst, most = -1, tol
@@ -257,11 +255,11 @@ def _start(lb: np.ndarray, ub: np.ndarray, warm: np.ndarray) -> tuple[np.ndarray
 
 
 @njit(cache=True)
-def _lq_damping(L: np.ndarray, spans: np.ndarray, rank: int) -> np.ndarray:
+def _damping_of(L: np.ndarray, spans: np.ndarray, rank: int, n: int) -> np.ndarray:
     """Each level's damping lambda^2 (then the posture level's, 0), -1 for a level with no
-    freedom left, from `lq_columns(A, all columns)` = (L, .., rank): `damped_hierarchy`'s
-    (a level's singular values in what the levels above leave free are those of its
-    pivoted block L[s:e, s:s+r])."""
+    freedom left, from `gram_cholesky` of A A^T (A with n columns) = (L, rank): those of
+    `damped_hierarchy` (a level's singular values in what the levels above leave free are
+    those of its pivoted block L[s:e, s:s+r], A = L Q^T)."""
     damping = np.zeros(len(spans) + 1)
     for k in range(len(spans)):
         s, e = spans[k, 0], spans[k, 1]
@@ -271,17 +269,17 @@ def _lq_damping(L: np.ndarray, spans: np.ndarray, rank: int) -> np.ndarray:
         else:
             G = gram(np.ascontiguousarray(L[s:e, s : s + r].T))
             damping[k] = gram_damping(G, np.zeros(G.shape))
-    if rank == L.shape[1]:
+    if rank == n:
         damping[-1] = -1.0
     return damping
 
 
 @njit(cache=True)
 def _safe(L: np.ndarray, spans: np.ndarray, rank: int) -> bool:
-    """Whether every level of `lq_columns(A, cols)` = (L, .., rank) is square (met exactly)
-    with no singular value under SIGMA_SAFE. Then no level of A (all columns) is damped:
-    its singular values are no smaller (a level's directions on the columns `cols` are
-    some of those on all)."""
+    """Whether every level of `gram_cholesky` of A[:, F] A[:, F]^T = (L, rank) is square
+    (met exactly) with no singular value under SIGMA_SAFE. Then no level of A (all columns)
+    is damped: its singular values are no smaller (a level's directions on the columns F
+    are some of those on all)."""
     for k in range(len(spans)):
         s, e = spans[k, 0], spans[k, 1]
         if e > rank:
@@ -306,7 +304,44 @@ def _back_substitute(L: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _lq_search(
+def _coordinates(AF: np.ndarray, L: np.ndarray, v: np.ndarray, t: int) -> np.ndarray:
+    """(Q^T v)[:t] = L[:t, :t]^-1 A_F[:t] v, for A_F = L Q^T (t at most the pivots)."""
+    y = mv(AF[:t], v)
+    for i in range(t):
+        for j in range(i):
+            y[i] -= L[i, j] * y[j]
+        y[i] /= L[i, i]
+    return y
+
+
+@njit(cache=True)
+def _along(AF: np.ndarray, L: np.ndarray, w: np.ndarray, t0: int) -> np.ndarray:
+    """Q[:, t0:t1] w = A_F[:t1]^T L[:t1, :t1]^-T (0, w), t1 = t0 + len(w)."""
+    u = np.zeros(t0 + len(w))
+    u[t0:] = w
+    return mv(np.ascontiguousarray(AF[: len(u)].T), _back_substitute(L, u))
+
+
+@njit(cache=True)
+def _off(AF: np.ndarray, L: np.ndarray, v: np.ndarray, t: int) -> np.ndarray:
+    """v less its part on Q[:, :t]: its projection on what A_F's first t rows leave free."""
+    off: np.ndarray = v - _along(AF, L, _coordinates(AF, L, v, t), 0)
+    return off
+
+
+@njit(cache=True)
+def _factor(
+    A: np.ndarray, G: np.ndarray, side: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """The free rates F and the held ones, A_F = A[:, F] and `gram_cholesky` of
+    G = A_F A_F^T = (L, rank)."""
+    free = np.flatnonzero(side == 0)
+    L, rank = gram_cholesky(G, len(free))
+    return free, np.flatnonzero(side != 0), np.ascontiguousarray(A[:, free]), L, rank
+
+
+@njit(cache=True)
+def _gram_search(
     A: np.ndarray,
     b: np.ndarray,
     spans: np.ndarray,
@@ -315,63 +350,75 @@ def _lq_search(
     ub: np.ndarray,
     warm: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """`bounded_hierarchy` on LQ factorisations of the free rates' columns (module
+    """`bounded_hierarchy` on the Cholesky factor of the free rates' Gram matrix (module
     docstring, part 1). Returns x, side and SETTLED, NOT_SETTLED or UNSURE (a level
-    rank-deficient, or a held rate's multiplier ambiguous: `_level_by_level` decides)."""
+    rank-deficient: `_level_by_level` decides)."""
     n, m = A.shape[1], A.shape[0]
     nlev = len(spans)
+    G0 = gram(A)  # A A^T; G = A_F A_F^T follows the held rates
     x, side = _start(lb, ub, warm)
-    free = np.flatnonzero(side == 0)
-    L, V, beta, rank = lq_columns(A, free)
-    V0, beta0, rank0 = V, beta, rank  # all the columns' factorisation, once made
+    G = G0.copy()
+    for i in np.flatnonzero(side):
+        G -= np.outer(A[:, i], A[:, i])
+    free, held, AF, L, rank = _factor(A, G, side)
+    L0, rank0 = L, rank  # all the columns' factor, once made
     if len(free) == n:
         if rank < 0:
             return x, side, UNSURE
-        damping = _lq_damping(L, spans, rank)
+        damping = _damping_of(L, spans, rank, n)
     elif rank >= 0 and _safe(L, spans, rank):
         damping = np.zeros(nlev + 1)
         rank0 = -1
     else:  # the dampings are those without bounds
-        L0, V0, beta0, rank0 = lq_columns(A, np.arange(n))
+        L0, rank0 = gram_cholesky(G0, n)
         if rank0 < 0:
             return x, side, UNSURE
-        damping = _lq_damping(L0, spans, rank0)
-        if np.max(damping) > 0.0:  # damped: from x = 0 (docstring), not the warm start
-            x, side = _start(lb, ub, np.zeros(0, dtype=np.int64))
-            free = np.flatnonzero(side == 0)
-            L, V, beta, rank = lq_columns(A, free)
-    held = np.flatnonzero(side != 0)
+        damping = _damping_of(L0, spans, rank0, n)
     decided = lb >= ub  # a held rate whose multiplier has the right sign on a level above
+    stale = False  # whether L is behind the held rates
     status = SETTLED
-    for k in range(nlev + 1):
+    previous = -1.0  # the damping of the level before (-1: none)
+    zero = np.zeros(n)
+    anchor = zero
+    for item in range(2 * nlev + 2):  # level k's anchor (if it needs one), then level k
+        k = item // 2
         lam2 = damping[k]
-        if lam2 < 0.0:  # no freedom left without bounds: the level is not solved
-            continue
+        anchoring = item % 2 == 0
+        if lam2 < 0.0 or (anchoring and not (k < nlev and lam2 > 0.0 and previous == 0.0)):
+            continue  # (a level with no freedom left without bounds is not solved)
+        norm = anchoring or k == nlev  # min ||x - target||^2: A = I, undamped
+        target = zero if anchoring else x_posture
         s, e = (spans[k, 0], spans[k, 1]) if k < nlev else (m, m)
-        start = x.copy()
+        if not norm:
+            anchor = zero if previous < 0.0 else x.copy()
+            previous = lam2
+        else:
+            lam2 = 0.0
         settled = False
         for _ in range(MAX_ITERATIONS):
+            f = len(free)
+            if stale and s <= f:  # (where s > f the rows above use up the free rates: no L)
+                free, held, AF, L, rank = _factor(A, G, side)
+                stale = False
             if rank < 0:
                 return x, side, UNSURE
-            f = len(free)
-            drift = reflect(V, beta, rank, (x - start)[free], True) if lam2 > 0.0 else x[:0]
-            if s < f:  # step 1 in D = Q[:, s:], damped towards the level's start
-                z = np.zeros(f)
-                if k == nlev:
-                    z[s:] = reflect(V, beta, rank, (x_posture - x)[free], True)[s:]
+            if s < f:  # step 1 in D = Q[:, s:], damped towards the anchor
+                if norm:
+                    p = _off(AF, L, (target - x)[free], s)
                 else:
                     r = min(e, rank) - s
                     M = np.ascontiguousarray(L[s:e, s : s + r])
                     Mt = np.ascontiguousarray(M.T)
                     rhs = mv(Mt, b[s:e] - mv(A[s:e], x))
                     if lam2 > 0.0:
-                        rhs -= lam2 * drift[s : s + r]
-                        z[s + r :] = -drift[s + r :]
-                    G, ok = _cholesky(gram(Mt), lam2)
+                        drift = (x - anchor)[free]
+                        rhs -= lam2 * _coordinates(AF, L, drift, s + r)[s:]
+                    F, ok = _cholesky(gram(Mt), lam2)
                     if not ok:
                         return x, side, UNSURE
-                    z[s : s + r] = _solve(G, rhs)
-                p = reflect(V, beta, rank, z, False)
+                    p = _along(AF, L, _solve(F, rhs), s)
+                    if lam2 > 0.0:  # the directions the level does not reach: back to the anchor
+                        p -= _off(AF, L, drift, s + r)
                 alpha, block, to = 1.0, -1, 0  # step 2
                 for h in range(f):
                     i = free[h]
@@ -389,60 +436,61 @@ def _lq_search(
                 if block >= 0:
                     side[block] = to
                     x[block] = lb[block] if to < 0 else ub[block]
-                    free = np.flatnonzero(side == 0)
-                    held = np.flatnonzero(side != 0)
-                    L, V, beta, rank = lq_columns(A, free)
+                    G -= np.outer(A[:, block], A[:, block])
+                    free, held, AF, L, rank = _factor(A, G, side)
                     continue
             if np.all(decided[held]):
                 settled = True
                 break
-            if k == nlev:  # step 3: the level's gradient g
-                g = x - x_posture
+            if norm:  # step 3: the level's gradient g
+                g = x - target
             else:
                 error = mv(A[s:e], x) - b[s:e]
                 g = mv(np.ascontiguousarray(A[s:e].T), error)
                 if lam2 > 0.0:
-                    g += lam2 * (x - start)
+                    g += lam2 * (x - anchor)
             tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
             unique = s <= rank
             if unique:  # nu from the triangle: L[:s, :s]^T nu = (Q^T g_F)[:s]
-                if k == nlev:
-                    c = reflect(V, beta, rank, g[free], True)[:s]
+                if norm:
+                    c = _coordinates(AF, L, g[free], s)
                 else:
                     c = mv(np.ascontiguousarray(L[s:e, :s].T), error)
                     if lam2 > 0.0:
-                        c += lam2 * reflect(V, beta, rank, (x - start)[free], True)[:s]
+                        c += lam2 * _coordinates(AF, L, (x - anchor)[free], s)
                 nu = _back_substitute(L, c)
                 for i in held:
                     for row in range(s):
                         g[i] -= A[row, i] * nu[row]
                 mu = side[held] * g[held]
-            else:  # the free rates ran out above: Z[W]^T mu = Z^T g, Z = Q0[:, s:] (part 2)
-                if rank0 < 0:
-                    V0, beta0, rank0 = lq_columns(A, np.arange(n))[1:]
+            else:  # the free rates ran out above: part 2's multipliers, P_WW mu = (P g)_W
+                if rank0 < 0:  # with P = Z_k Z_k^T the projection on what A[:s] leaves free
+                    L0, rank0 = gram_cholesky(G0, n)
                     if rank0 < 0:
                         return x, side, UNSURE
-                Z = np.empty((n, n - s))
-                for j in range(n - s):
-                    unit = np.zeros(n)
-                    unit[s + j] = 1.0
-                    Z[:, j] = reflect(V0, beta0, rank0, unit, False)
-                mu = side[held] * _multipliers(
-                    np.ascontiguousarray(Z[held]), mv(np.ascontiguousarray(Z.T), g)
-                )
+                Y = np.ascontiguousarray(A[:s, held])  # L0^-1 A[:s, W]: P_WW = I - Y^T Y
+                for i in range(s):
+                    for j in range(i):
+                        Y[i] -= L0[i, j] * Y[j]
+                    Y[i] /= L0[i, i]
+                Yt = np.ascontiguousarray(Y.T)
+                P = np.eye(len(held)) - gram(Yt)
+                Pg = g[held] - mv(Yt, _coordinates(A, L0, g, s))  # (part 2's normal equations)
+                F, ok = _cholesky(P, 0.0)  # else its least-norm solution
+                mu = side[held] * (_solve(F, Pg) if ok else np.linalg.lstsq(P, Pg)[0])
             worst, most = -1, tol
             for j in range(len(held)):
                 if not decided[held[j]] and mu[j] > most:
                     worst, most = held[j], mu[j]
             if worst < 0:  # the level's optimum: its strictly held rates stay held below
                 for j in range(len(held)):  # (not where damped: that term leaves A_k x)
-                    decided[held[j]] |= unique and lam2 == 0.0 and mu[j] < -tol
+                    decided[held[j]] |= unique and lam2 == 0.0 and not norm and mu[j] < -tol
                 settled = True
                 break
             side[worst] = 0
-            free = np.flatnonzero(side == 0)
-            held = np.flatnonzero(side != 0)
-            L, V, beta, rank = lq_columns(A, free)
+            G += np.outer(A[:, worst], A[:, worst])
+            free, held = np.flatnonzero(side == 0), np.flatnonzero(side != 0)
+            rank, stale = min(len(free), m), True
         if not settled:
             status = NOT_SETTLED
     return x, side, status
@@ -475,18 +523,27 @@ def _level_by_level(
         spans.append((start, end))
         start = end
         Z = ZN
-    damped = max(damping) > 0.0
-    x, side = _start(lb, ub, warm if not damped else np.zeros(0, dtype=np.int64))
+    x, side = _start(lb, ub, warm)
     status = SETTLED
+    previous = -1.0  # the damping of the level before (-1: none)
+    zero = np.zeros(n)
     for k in range(1, len(chain)):
         start, end = spans[k]
-        Ak = np.ascontiguousarray(A[start:end])
-        settled = _level(
-            Ak, b[start:end], damping[k], x, chain[k], lb, ub, side, False, products[k]
-        )
-        if not settled:
+        lam2 = damping[k]
+        if (  # the anchor: the least-norm optimum so far
+            lam2 > 0.0
+            and previous == 0.0
+            and not _level(np.eye(0), zero, 0.0, x, chain[k], lb, ub, side, True, chain[k], zero)
+        ):
             status = NOT_SETTLED
-    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True, Z):
+        anchor = zero if previous < 0.0 else x.copy()
+        Ak = np.ascontiguousarray(A[start:end])
+        if not _level(
+            Ak, b[start:end], lam2, x, chain[k], lb, ub, side, False, products[k], anchor
+        ):
+            status = NOT_SETTLED
+        previous = lam2
+    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True, Z, zero):
         status = NOT_SETTLED  # the posture level: A = I, undamped, the last
     return x, side, status
 
@@ -509,7 +566,7 @@ def bounded_hierarchy(
     status."""
     status = UNSURE
     if not level_by_level:
-        x, side, status = _lq_search(A, b, _spans(ends), x_posture, lb, ub, warm)
+        x, side, status = _gram_search(A, b, _spans(ends), x_posture, lb, ub, warm)
     if status == UNSURE:
         x, side, status = _level_by_level(A, b, ends, x_posture, lb, ub, warm)
     for i in range(len(x)):
