@@ -45,6 +45,7 @@ import numpy as np
 from numba import njit
 
 from wbqp.kernels.linalg import (
+    FAST,
     SIGMA2,
     cholesky_into,
     cholesky_solve,
@@ -329,6 +330,16 @@ def _off(AF: np.ndarray, L: np.ndarray, v: np.ndarray, t: int) -> np.ndarray:
     return off
 
 
+@njit(cache=True, fastmath=FAST)
+def _add_column(G: np.ndarray, A: np.ndarray, i: int, sign: float) -> None:
+    """G += sign A[:, i] A[:, i]^T in place: the Gram matrix with rate i freed (+1) or held."""
+    m = G.shape[0]
+    for r in range(m):
+        a = sign * A[r, i]
+        for c in range(m):
+            G[r, c] += a * A[c, i]
+
+
 @njit(cache=True)
 def _factor(
     A: np.ndarray, G: np.ndarray, side: np.ndarray
@@ -359,7 +370,7 @@ def _gram_search(
     x, side = _start(lb, ub, warm)
     G = G0.copy()
     for i in np.flatnonzero(side):
-        G -= np.outer(A[:, i], A[:, i])
+        _add_column(G, A, i, -1.0)
     free, held, AF, L, rank = _factor(A, G, side)
     L0, rank0 = L, rank  # all the columns' factor, once made
     if len(free) == n:
@@ -407,18 +418,28 @@ def _gram_search(
                     p = _off(AF, L, (target - x)[free], s)
                 else:
                     r = min(e, rank) - s
-                    M = np.ascontiguousarray(L[s:e, s : s + r])
-                    Mt = np.ascontiguousarray(M.T)
-                    rhs = mv(Mt, b[s:e] - mv(A[s:e], x))
-                    if lam2 > 0.0:
+                    residual = b[s:e] - mv(A[s:e], x)
+                    if lam2 == 0.0 and r == e - s:  # square: met, by forward substitution
+                        for i in range(r):
+                            for j in range(i):
+                                residual[i] -= L[s + i, s + j] * residual[j]
+                            residual[i] /= L[s + i, s + i]
+                        p = _along(AF, L, residual, s)
+                    else:
+                        Mt = np.ascontiguousarray(L[s:e, s : s + r].T)
+                        rhs = mv(Mt, residual)
                         drift = (x - anchor)[free]
-                        rhs -= lam2 * _coordinates(AF, L, drift, s + r)[s:]
-                    F, ok = _cholesky(gram(Mt), lam2)
-                    if not ok:
-                        return x, side, UNSURE
-                    p = _along(AF, L, _solve(F, rhs), s)
-                    if lam2 > 0.0:  # the directions the level does not reach: back to the anchor
-                        p -= _off(AF, L, drift, s + r)
+                        y = _coordinates(AF, L, drift, s + r) if lam2 > 0.0 else drift[:0]
+                        if lam2 > 0.0:
+                            rhs -= lam2 * y[s:]
+                        F, ok = _cholesky(gram(Mt), lam2)
+                        if not ok:
+                            return x, side, UNSURE
+                        if lam2 > 0.0:  # where the level does not reach: back to the anchor
+                            y[s:] += _solve(F, rhs)  # p = Q[:, s:s+r] z - (drift's part off
+                            p = _along(AF, L, y, 0) - drift  # Q[:, :s+r])
+                        else:
+                            p = _along(AF, L, _solve(F, rhs), s)
                 alpha, block, to = 1.0, -1, 0  # step 2
                 for h in range(f):
                     i = free[h]
@@ -436,7 +457,7 @@ def _gram_search(
                 if block >= 0:
                     side[block] = to
                     x[block] = lb[block] if to < 0 else ub[block]
-                    G -= np.outer(A[:, block], A[:, block])
+                    _add_column(G, A, block, -1.0)
                     free, held, AF, L, rank = _factor(A, G, side)
                     continue
             if np.all(decided[held]):
@@ -488,7 +509,7 @@ def _gram_search(
                 settled = True
                 break
             side[worst] = 0
-            G += np.outer(A[:, worst], A[:, worst])
+            _add_column(G, A, worst, 1.0)
             free, held = np.flatnonzero(side == 0), np.flatnonzero(side != 0)
             rank, stale = min(len(free), m), True
         if not settled:
