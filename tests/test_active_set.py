@@ -176,23 +176,32 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
 
 @pytest.mark.parametrize("seed", range(3))
 def test_gram_cholesky_is_the_lq_factor(seed: int) -> None:
-    """gram_cholesky(J J^T) is J's LQ factor L (J = L Q^T, Q orthonormal: L's pivoted rows
-    solve for Q), more rows than columns included; dependent rows are refused (-1)."""
+    """gram_cholesky(J J^T) is J's LQ factor (J = L Q^T, Q orthonormal), pivoting within
+    blocks of rows: more rows than columns, and a row that depends on others gets no pivot;
+    a row neither clearly dependent nor clearly not is refused (-1)."""
     rng = np.random.default_rng(seed)
     for m, f in ((5, 9), (9, 9), (12, 7)):
         J = rng.normal(size=(m, f))
-        L, rank = gram_cholesky(J @ J.T, f)
+        spans = np.array([[0, 3], [3, m]])
+        L, rows, rank = gram_cholesky(J @ J.T, f, spans)
         assert rank == min(m, f)
-        assert np.all(np.triu(L, 1) == 0.0) and np.all(L[:, rank:] == 0.0)
-        Q = np.linalg.solve(L[:rank, :rank], J[:rank]).T  # J[:rank] = L[:rank, :rank] Q^T
+        Q = np.linalg.solve(L[rows, :rank], J[rows]).T  # J[rows] = L[rows, :rank] Q^T
         np.testing.assert_allclose(Q.T @ Q, np.eye(rank), atol=1e-10)
-        if rank == f:
-            np.testing.assert_allclose(L[:, :f] @ Q.T, J, atol=1e-10)
-        else:
-            np.testing.assert_allclose(L @ L.T, J @ J.T, atol=1e-10)
-    J = rng.normal(size=(4, 8))
+        np.testing.assert_allclose(L[:, :rank] @ Q.T, J, atol=1e-10)
+        assert np.all(np.triu(L[rows, :rank], 1) == 0.0)
+        assert np.all(rows[:3] < 3) and np.all(rows[3:] >= 3)  # each block's pivots in turn
+    J = rng.normal(size=(5, 8))
     J[2] = 2.0 * J[0] - J[1]
-    assert gram_cholesky(J @ J.T, 8)[1] == -1
+    spans = np.array([[0, 5]])
+    L, rows, rank = gram_cholesky(J @ J.T, 8, spans)
+    assert rank == 4 and 2 not in rows
+    Q = np.linalg.solve(L[rows, :rank], J[rows]).T
+    np.testing.assert_allclose(L[:, :rank] @ Q.T, J, atol=1e-10)
+    others = J[[0, 1, 3, 4]]
+    u = rng.normal(size=8)
+    u -= others.T @ np.linalg.lstsq(others.T, u, rcond=None)[0]
+    J[2] += np.sqrt(3e-13) * np.linalg.norm(J[2]) * u / np.linalg.norm(u)  # off by 3e-13
+    assert gram_cholesky(J @ J.T, 8, spans)[2] == -1
 
 
 def test_the_two_searches_agree() -> None:

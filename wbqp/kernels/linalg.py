@@ -29,7 +29,8 @@ def singular_damping(s_min: float) -> float:
 
 SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
 RANK_TOL_QR = 1e-9  # relative pivot under which `nullspace_qr` calls a matrix rank-deficient
-GRAM_PIVOT_TOL = 1e-10  # `gram_cholesky`: a pivot^2 under this, relative to its diagonal
+GRAM_PIVOT_TOL = 1e-12  # `gram_cholesky`: a pivot^2 under this, relative to its diagonal, is
+GRAM_ZERO_TOL = 1e-13  # not clearly one; under this it is none (the row depends on the pivots)
 
 
 FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/inf assumptions)
@@ -255,26 +256,44 @@ def nullspace_qr(B: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 @njit(cache=True, fastmath=FAST)
-def gram_cholesky(G: np.ndarray, f: int) -> tuple[np.ndarray, int]:
-    """L with L L^T = G, the Gram matrix J J^T of a J with f columns: the L of J's LQ
-    factorisation J = L Q^T (Q orthonormal) without pivoting, row by row; the rows after
-    the f-th have no pivot (L[j, :f] only). Returns L and the number of pivots, or -1 where
-    a pivot^2 is within GRAM_PIVOT_TOL of its row's diagonal (a row depends on those above,
-    to working precision: no pivoting here)."""
+def gram_cholesky(G: np.ndarray, f: int, spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The L of J's LQ factorisation J = L Q^T (Q orthonormal, f columns) from the Gram
+    matrix G = J J^T, pivoting within each block of rows spans[k] = (start, end): the row
+    of a block least explained by the pivots so far takes the next pivot, until f pivots
+    or the block's other rows depend on the pivots (their remaining diagonal under
+    GRAM_ZERO_TOL of theirs). L[j, c] is row j's entry on pivot c (every row, pivoted or
+    not); returns L, each pivot's row, and the number of pivots, or -1 where a row is
+    neither clearly dependent nor clearly not (between GRAM_ZERO_TOL and GRAM_PIVOT_TOL)."""
     m = G.shape[0]
     L = np.zeros((m, m))
-    rank = min(m, f)
+    rows = np.full(m, -1)
+    remaining = np.zeros(m)  # each row's diagonal less its part on the pivots so far
+    pivoted = np.zeros(m, dtype=np.bool_)
     for j in range(m):
-        for i in range(min(j, rank)):
-            t = G[j, i]
-            for k in range(i):
-                t -= L[j, k] * L[i, k]
-            L[j, i] = t / L[i, i]
-        if j < rank:
-            t = G[j, j]
-            for k in range(j):
-                t -= L[j, k] * L[j, k]
-            if not t > GRAM_PIVOT_TOL * G[j, j]:
-                return L, -1
-            L[j, j] = np.sqrt(t)
-    return L, rank
+        remaining[j] = G[j, j]
+    rank = 0
+    for k in range(len(spans)):
+        while rank < f:
+            best, most = -1, -1.0
+            for j in range(spans[k, 0], spans[k, 1]):
+                if not pivoted[j]:
+                    share = remaining[j] / G[j, j] if G[j, j] > 0.0 else 0.0
+                    if share > most:
+                        best, most = j, share
+            if best < 0 or most <= GRAM_ZERO_TOL:
+                break
+            if most <= GRAM_PIVOT_TOL:
+                return L, rows, -1
+            d = np.sqrt(remaining[best])
+            L[best, rank] = d
+            pivoted[best] = True
+            rows[rank] = best
+            for i in range(m):
+                if not pivoted[i]:
+                    t = G[i, best]
+                    for c in range(rank):
+                        t -= L[i, c] * L[best, c]
+                    L[i, rank] = t / d
+                    remaining[i] -= L[i, rank] * L[i, rank]
+            rank += 1
+    return L, rows[:rank].copy(), rank

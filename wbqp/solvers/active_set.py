@@ -45,7 +45,6 @@ import numpy as np
 from numba import njit
 
 from wbqp.kernels.linalg import (
-    FAST,
     SIGMA2,
     cholesky_into,
     cholesky_solve,
@@ -256,99 +255,122 @@ def _start(lb: np.ndarray, ub: np.ndarray, warm: np.ndarray) -> tuple[np.ndarray
 
 
 @njit(cache=True)
-def _damping_of(L: np.ndarray, spans: np.ndarray, rank: int, n: int) -> np.ndarray:
-    """Each level's damping lambda^2 (then the posture level's, 0), -1 for a level with no
-    freedom left, from `gram_cholesky` of A A^T (A with n columns) = (L, rank): those of
-    `damped_hierarchy` (a level's singular values in what the levels above leave free are
-    those of its pivoted block L[s:e, s:s+r], A = L Q^T)."""
-    damping = np.zeros(len(spans) + 1)
+def _pivots(rows: np.ndarray, spans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For `gram_cholesky`'s pivot rows: each level's first pivot and number of pivots
+    (then the posture level's: all of them, none)."""
+    first = np.zeros(len(spans) + 1, dtype=np.int64)
+    count = np.zeros(len(spans) + 1, dtype=np.int64)
     for k in range(len(spans)):
-        s, e = spans[k, 0], spans[k, 1]
-        r = min(e, rank) - s
-        if r <= 0:
-            damping[k] = -1.0
-        else:
-            G = gram(np.ascontiguousarray(L[s:e, s : s + r].T))
-            damping[k] = gram_damping(G, np.zeros(G.shape))
-    if rank == n:
-        damping[-1] = -1.0
-    return damping
+        for row in rows:
+            if row < spans[k, 0]:
+                first[k] += 1
+            elif row < spans[k, 1]:
+                count[k] += 1
+    first[-1] = len(rows)
+    return first, count
 
 
 @njit(cache=True)
-def _safe(L: np.ndarray, spans: np.ndarray, rank: int) -> bool:
-    """Whether every level of `gram_cholesky` of A[:, F] A[:, F]^T = (L, rank) is square
-    (met exactly) with no singular value under SIGMA_SAFE. Then no level of A (all columns)
-    is damped: its singular values are no smaller (a level's directions on the columns F
-    are some of those on all)."""
+def _damping_of(
+    L: np.ndarray, rows: np.ndarray, spans: np.ndarray, n: int
+) -> tuple[np.ndarray, bool]:
+    """Each level's damping lambda^2 (then the posture level's, 0), -1 for a level with no
+    freedom left, from `gram_cholesky` of A A^T (A with n columns): those of
+    `damped_hierarchy` (a level's singular values in what the levels above leave free are
+    those of its block L[s:e, c:c+r] on its pivots, A = L Q^T); and whether no level with
+    freedom left is rank-deficient (else the SVD's rank decides: part 2)."""
+    first, count = _pivots(rows, spans)
+    damping = np.zeros(len(spans) + 1)
     for k in range(len(spans)):
         s, e = spans[k, 0], spans[k, 1]
-        if e > rank:
+        c, r = first[k], count[k]
+        if c == n:
+            damping[k] = -1.0
+            continue
+        if c != s or (r < e - s and c + r < n):
+            return damping, False
+        G = gram(np.ascontiguousarray(L[s:e, c : c + r].T))
+        damping[k] = gram_damping(G, np.zeros(G.shape))
+    if len(rows) == n:
+        damping[-1] = -1.0
+    return damping, True
+
+
+@njit(cache=True)
+def _safe(L: np.ndarray, rows: np.ndarray, spans: np.ndarray) -> bool:
+    """Whether every level of `gram_cholesky` of A[:, F] A[:, F]^T is met exactly (a pivot
+    for each row) with no singular value under SIGMA_SAFE. Then no level of A (all columns)
+    is damped: its singular values are no smaller (a level's directions on the columns F
+    are some of those on all)."""
+    first, count = _pivots(rows, spans)
+    for k in range(len(spans)):
+        s, e = spans[k, 0], spans[k, 1]
+        if count[k] < e - s:
             return False
-        G = gram(np.ascontiguousarray(L[s:e, s:e].T))
+        G = gram(np.ascontiguousarray(L[s:e, first[k] : first[k] + count[k]].T))
         if not cholesky_into(G, -SIGMA2, np.zeros(G.shape)):
             return False
     return True
 
 
 @njit(cache=True)
-def _back_substitute(L: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """nu with L[:s, :s]^T nu = c, s = len(c), L lower triangular there."""
-    s = len(c)
+def _back_substitute(L: np.ndarray, rows: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """nu with L_P^T nu = c, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(c)."""
+    t = len(c)
     nu = c.copy()
-    for i in range(s - 1, -1, -1):
-        t = nu[i]
-        for j in range(i + 1, s):
-            t -= L[j, i] * nu[j]
-        nu[i] = t / L[i, i]
+    for i in range(t - 1, -1, -1):
+        for j in range(i + 1, t):
+            nu[i] -= L[rows[j], i] * nu[j]
+        nu[i] /= L[rows[i], i]
     return nu
 
 
 @njit(cache=True)
-def _coordinates(AF: np.ndarray, L: np.ndarray, v: np.ndarray, t: int) -> np.ndarray:
-    """(Q^T v)[:t] = L[:t, :t]^-1 A_F[:t] v, for A_F = L Q^T (t at most the pivots)."""
-    y = mv(AF[:t], v)
+def _coordinates(
+    AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int
+) -> np.ndarray:
+    """(Q^T v)[:t] = L_P^-1 A_F[rows[:t]] v, for A_F = L Q^T (t at most the pivots)."""
+    y = np.empty(t)
     for i in range(t):
+        y[i] = np.dot(AF[rows[i]], v)
         for j in range(i):
-            y[i] -= L[i, j] * y[j]
-        y[i] /= L[i, i]
+            y[i] -= L[rows[i], j] * y[j]
+        y[i] /= L[rows[i], i]
     return y
 
 
 @njit(cache=True)
-def _along(AF: np.ndarray, L: np.ndarray, w: np.ndarray, t0: int) -> np.ndarray:
-    """Q[:, t0:t1] w = A_F[:t1]^T L[:t1, :t1]^-T (0, w), t1 = t0 + len(w)."""
+def _along(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, w: np.ndarray, t0: int) -> np.ndarray:
+    """Q[:, t0:t1] w = A_F[rows[:t1]]^T L_P^-T (0, w), t1 = t0 + len(w)."""
     u = np.zeros(t0 + len(w))
     u[t0:] = w
-    return mv(np.ascontiguousarray(AF[: len(u)].T), _back_substitute(L, u))
+    nu = _back_substitute(L, rows, u)
+    p = np.zeros(AF.shape[1])
+    for i in range(len(u)):
+        a = AF[rows[i]]
+        for h in range(len(p)):
+            p[h] += nu[i] * a[h]
+    return p
 
 
 @njit(cache=True)
-def _off(AF: np.ndarray, L: np.ndarray, v: np.ndarray, t: int) -> np.ndarray:
-    """v less its part on Q[:, :t]: its projection on what A_F's first t rows leave free."""
-    off: np.ndarray = v - _along(AF, L, _coordinates(AF, L, v, t), 0)
+def _off(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int) -> np.ndarray:
+    """v less its part on Q[:, :t]: its projection on what the first t pivots leave free."""
+    off: np.ndarray = v - _along(AF, L, rows, _coordinates(AF, L, rows, v, t), 0)
     return off
-
-
-@njit(cache=True, fastmath=FAST)
-def _add_column(G: np.ndarray, A: np.ndarray, i: int, sign: float) -> None:
-    """G += sign A[:, i] A[:, i]^T in place: the Gram matrix with rate i freed (+1) or held."""
-    m = G.shape[0]
-    for r in range(m):
-        a = sign * A[r, i]
-        for c in range(m):
-            G[r, c] += a * A[c, i]
 
 
 @njit(cache=True)
 def _factor(
-    A: np.ndarray, G: np.ndarray, side: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    A: np.ndarray, side: np.ndarray, spans: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """The free rates F and the held ones, A_F = A[:, F] and `gram_cholesky` of
-    G = A_F A_F^T = (L, rank)."""
+    A_F A_F^T by levels: (L, pivot rows, rank). (The Gram matrix is formed anew: updated
+    by the held rates' columns instead, its rounding blurs which rows depend on others.)"""
     free = np.flatnonzero(side == 0)
-    L, rank = gram_cholesky(G, len(free))
-    return free, np.flatnonzero(side != 0), np.ascontiguousarray(A[:, free]), L, rank
+    AF = np.ascontiguousarray(A[:, free])
+    L, rows, rank = gram_cholesky(gram(AF), len(free), spans)
+    return free, np.flatnonzero(side != 0), AF, L, rows, rank
 
 
 @njit(cache=True)
@@ -363,30 +385,29 @@ def _gram_search(
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """`bounded_hierarchy` on the Cholesky factor of the free rates' Gram matrix (module
     docstring, part 1). Returns x, side and SETTLED, NOT_SETTLED or UNSURE (a level
-    rank-deficient: `_level_by_level` decides)."""
+    rank-deficient without bounds, or a pivot unclear: `_level_by_level` decides)."""
     n, m = A.shape[1], A.shape[0]
     nlev = len(spans)
-    G0 = gram(A)  # A A^T; G = A_F A_F^T follows the held rates
     x, side = _start(lb, ub, warm)
-    G = G0.copy()
-    for i in np.flatnonzero(side):
-        _add_column(G, A, i, -1.0)
-    free, held, AF, L, rank = _factor(A, G, side)
-    L0, rank0 = L, rank  # all the columns' factor, once made
+    free, held, AF, L, rows, rank = _factor(A, side, spans)
+    L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     if len(free) == n:
         if rank < 0:
             return x, side, UNSURE
-        damping = _damping_of(L, spans, rank, n)
-    elif rank >= 0 and _safe(L, spans, rank):
+        damping, regular = _damping_of(L, rows, spans, n)
+        if not regular:
+            return x, side, UNSURE
+    elif rank >= 0 and _safe(L, rows, spans):
         damping = np.zeros(nlev + 1)
         rank0 = -1
     else:  # the dampings are those without bounds
-        L0, rank0 = gram_cholesky(G0, n)
+        L0, rows0, rank0 = gram_cholesky(gram(A), n, spans)
         if rank0 < 0:
             return x, side, UNSURE
-        damping = _damping_of(L0, spans, rank0, n)
+        damping, regular = _damping_of(L0, rows0, spans, n)
+        if not regular:
+            return x, side, UNSURE
     decided = lb >= ub  # a held rate whose multiplier has the right sign on a level above
-    stale = False  # whether L is behind the held rates
     status = SETTLED
     previous = -1.0  # the damping of the level before (-1: none)
     zero = np.zeros(n)
@@ -407,39 +428,37 @@ def _gram_search(
             lam2 = 0.0
         settled = False
         for _ in range(MAX_ITERATIONS):
-            f = len(free)
-            if stale and s <= f:  # (where s > f the rows above use up the free rates: no L)
-                free, held, AF, L, rank = _factor(A, G, side)
-                stale = False
             if rank < 0:
                 return x, side, UNSURE
-            if s < f:  # step 1 in D = Q[:, s:], damped towards the anchor
+            f = len(free)
+            first, count = _pivots(rows, spans)
+            c, r = (first[k], count[k]) if not anchoring else (first[k], 0)
+            if c < f:  # step 1 in D = Q[:, c:], damped towards the anchor
                 if norm:
-                    p = _off(AF, L, (target - x)[free], s)
+                    p = _off(AF, L, rows, (target - x)[free], c)
+                elif lam2 == 0.0 and r == e - s:  # a pivot each row: met, by substitution
+                    z = b[rows[c : c + r]] - mv(A[rows[c : c + r]], x)
+                    for i in range(r):
+                        for j in range(i):
+                            z[i] -= L[rows[c + i], c + j] * z[j]
+                        z[i] /= L[rows[c + i], c + i]
+                    p = _along(AF, L, rows, z, c)
                 else:
-                    r = min(e, rank) - s
                     residual = b[s:e] - mv(A[s:e], x)
-                    if lam2 == 0.0 and r == e - s:  # square: met, by forward substitution
-                        for i in range(r):
-                            for j in range(i):
-                                residual[i] -= L[s + i, s + j] * residual[j]
-                            residual[i] /= L[s + i, s + i]
-                        p = _along(AF, L, residual, s)
+                    Mt = np.ascontiguousarray(L[s:e, c : c + r].T)
+                    rhs = mv(Mt, residual)
+                    drift = (x - anchor)[free]
+                    y = _coordinates(AF, L, rows, drift, c + r) if lam2 > 0.0 else drift[:0]
+                    if lam2 > 0.0:
+                        rhs -= lam2 * y[c:]
+                    F, ok = _cholesky(gram(Mt), lam2)
+                    if not ok:
+                        return x, side, UNSURE
+                    if lam2 > 0.0:  # where the level does not reach: back to the anchor
+                        y[c:] += _solve(F, rhs)  # p = Q[:, c:c+r] z - (drift's part off
+                        p = _along(AF, L, rows, y, 0) - drift  # Q[:, :c+r])
                     else:
-                        Mt = np.ascontiguousarray(L[s:e, s : s + r].T)
-                        rhs = mv(Mt, residual)
-                        drift = (x - anchor)[free]
-                        y = _coordinates(AF, L, drift, s + r) if lam2 > 0.0 else drift[:0]
-                        if lam2 > 0.0:
-                            rhs -= lam2 * y[s:]
-                        F, ok = _cholesky(gram(Mt), lam2)
-                        if not ok:
-                            return x, side, UNSURE
-                        if lam2 > 0.0:  # where the level does not reach: back to the anchor
-                            y[s:] += _solve(F, rhs)  # p = Q[:, s:s+r] z - (drift's part off
-                            p = _along(AF, L, y, 0) - drift  # Q[:, :s+r])
-                        else:
-                            p = _along(AF, L, _solve(F, rhs), s)
+                        p = _along(AF, L, rows, _solve(F, rhs), c)
                 alpha, block, to = 1.0, -1, 0  # step 2
                 for h in range(f):
                     i = free[h]
@@ -457,8 +476,7 @@ def _gram_search(
                 if block >= 0:
                     side[block] = to
                     x[block] = lb[block] if to < 0 else ub[block]
-                    _add_column(G, A, block, -1.0)
-                    free, held, AF, L, rank = _factor(A, G, side)
+                    free, held, AF, L, rows, rank = _factor(A, side, spans)
                     continue
             if np.all(decided[held]):
                 settled = True
@@ -471,33 +489,34 @@ def _gram_search(
                 if lam2 > 0.0:
                     g += lam2 * (x - anchor)
             tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
-            unique = s <= rank
-            if unique:  # nu from the triangle: L[:s, :s]^T nu = (Q^T g_F)[:s]
+            unique = c == s  # every row above has a pivot: nu from the triangle
+            if unique:  # L_P^T nu = (Q^T g_F)[:s]
                 if norm:
-                    c = _coordinates(AF, L, g[free], s)
+                    q = _coordinates(AF, L, rows, g[free], s)
                 else:
-                    c = mv(np.ascontiguousarray(L[s:e, :s].T), error)
+                    q = mv(np.ascontiguousarray(L[s:e, :s].T), error)
                     if lam2 > 0.0:
-                        c += lam2 * _coordinates(AF, L, (x - anchor)[free], s)
-                nu = _back_substitute(L, c)
+                        q += lam2 * _coordinates(AF, L, rows, (x - anchor)[free], s)
+                nu = _back_substitute(L, rows, q)
                 for i in held:
-                    for row in range(s):
-                        g[i] -= A[row, i] * nu[row]
+                    for j in range(s):
+                        g[i] -= A[rows[j], i] * nu[j]
                 mu = side[held] * g[held]
-            else:  # the free rates ran out above: part 2's multipliers, P_WW mu = (P g)_W
+            else:  # rows above depend on others on F: part 2's multipliers, P_WW mu = (P g)_W
                 if rank0 < 0:  # with P = Z_k Z_k^T the projection on what A[:s] leaves free
-                    L0, rank0 = gram_cholesky(G0, n)
-                    if rank0 < 0:
+                    L0, rows0, rank0 = gram_cholesky(gram(A), n, spans)
+                    if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE
-                Y = np.ascontiguousarray(A[:s, held])  # L0^-1 A[:s, W]: P_WW = I - Y^T Y
+                Y = np.empty((s, len(held)))  # L0_P^-1 A[:s, W]: P_WW = I - Y^T Y
                 for i in range(s):
+                    Y[i] = A[rows0[i], held]
                     for j in range(i):
-                        Y[i] -= L0[i, j] * Y[j]
-                    Y[i] /= L0[i, i]
+                        Y[i] -= L0[rows0[i], j] * Y[j]
+                    Y[i] /= L0[rows0[i], i]
                 Yt = np.ascontiguousarray(Y.T)
                 P = np.eye(len(held)) - gram(Yt)
-                Pg = g[held] - mv(Yt, _coordinates(A, L0, g, s))  # (part 2's normal equations)
-                F, ok = _cholesky(P, 0.0)  # else its least-norm solution
+                Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal
+                F, ok = _cholesky(P, 0.0)  # equations; else their least-norm solution)
                 mu = side[held] * (_solve(F, Pg) if ok else np.linalg.lstsq(P, Pg)[0])
             worst, most = -1, tol
             for j in range(len(held)):
@@ -509,9 +528,7 @@ def _gram_search(
                 settled = True
                 break
             side[worst] = 0
-            _add_column(G, A, worst, 1.0)
-            free, held = np.flatnonzero(side == 0), np.flatnonzero(side != 0)
-            rank, stale = min(len(free), m), True
+            free, held, AF, L, rows, rank = _factor(A, side, spans)
         if not settled:
             status = NOT_SETTLED
     return x, side, status
