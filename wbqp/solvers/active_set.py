@@ -12,21 +12,25 @@ that keep the rates W held on a bound there:
   2. a step that would cross the bound of a free rate is cut there, and that rate joins W;
   3. at the optimum on D, the multipliers mu of the held rates (g = A_<k^T nu + E_W mu, g
      the level's gradient): a held rate whose multiplier has the wrong sign (mu_i < 0 on a
-     lower bound, > 0 on an upper) leaves W, the largest first; none: the level is done.
+     lower bound, > 0 on an upper) leaves W, the largest first (in part 1, where D is
+     empty, all of them at once); none: the level is done.
 
 Each level's objective falls at every step, so the search ends; W passes from level to
 level. A search that exceeds MAX_ITERATIONS steps on a level says so (NOT_SETTLED) and the
 caller runs the cascade on a QP backend instead. D is represented in one of two ways:
 
-  - part 1, `_lq_search`: A's columns of the free rates F factorised A[:, F] = L Q^T
-    (`wbqp.kernels.linalg.lq_columns`, refactorised when W changes). Level k's rows are
-    s:e; with every row above pivoted, D = Q[:, s:], A_k D = L[s:e, s:] and nu solves
-    L[:s, :s]^T nu = (Q^T g_F)[:s], a triangular system. A held rate whose multiplier at
-    an undamped level's optimum has the right sign stays held below (every point that
-    keeps that level's optimum has it on its bound), so its multiplier is not needed again;
-    Where the rows above use up the free rates, nu is not unique, and the multipliers are
-    part 2's, with Z_k from the LQ of all the columns. Where a row has no pivot (a level
-    rank-deficient) it leaves the tick to part 2;
+  - part 1, `_gram_search`: the LQ factor L of A's columns of the free rates F,
+    A[:, F] = L Q^T, from the Cholesky factor of their Gram matrix A_F A_F^T pivoting
+    within each level (`wbqp.kernels.linalg.gram_cholesky`, made anew when W changes;
+    Q stays implicit, Q[:, :t] = A_F[pivot rows]^T L_P^-T). With c the pivots above level
+    k and r its own, D = Q[:, c:], A_k D = L[s:e, c:c+r] (zero beyond), and where every row
+    above has a pivot nu solves L_P^T nu = (Q^T g_F)[:c], a triangular system. A held rate
+    whose multiplier at an undamped level's optimum has the right sign stays held below
+    (every point that keeps that level's optimum has it on its bound), so its multiplier
+    is not needed again. Where rows above depend on others on F, nu is not unique and the
+    multipliers are part 2's (through the projection P = Z_k Z_k^T, from the factor of
+    all the columns). Where a level is rank-deficient without bounds (the damping is then
+    the SVD's) or a pivot is unclear, it leaves the tick to part 2;
   - part 2, `_level_by_level`: the nullspace chain Z_k of `damped_hierarchy` (SVD where a
     level is rank-deficient), D = Z_k times the nullspace of Z_k's rows W, and the
     multipliers from Z_k[W]^T mu = Z_k^T g in least squares.
@@ -518,16 +522,20 @@ def _gram_search(
                 Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal
                 F, ok = _cholesky(P, 0.0)  # equations; else their least-norm solution)
                 mu = side[held] * (_solve(F, Pg) if ok else np.linalg.lstsq(P, Pg)[0])
-            worst, most = -1, tol
-            for j in range(len(held)):
-                if not decided[held[j]] and mu[j] > most:
-                    worst, most = held[j], mu[j]
-            if worst < 0:  # the level's optimum: its strictly held rates stay held below
+            worst, most = -1, tol  # the held rate whose multiplier has the most wrong sign
+            for j in range(len(held)):  # leaves; where D is empty every such one does
+                if not decided[held[j]] and mu[j] > tol:
+                    if c >= f:
+                        side[held[j]] = 0
+                    if mu[j] > most:
+                        worst, most = held[j], mu[j]
+            if worst >= 0:
+                side[worst] = 0
+            else:  # the level's optimum: its strictly held rates stay held below
                 for j in range(len(held)):  # (not where damped: that term leaves A_k x)
                     decided[held[j]] |= unique and lam2 == 0.0 and not norm and mu[j] < -tol
                 settled = True
                 break
-            side[worst] = 0
             free, held, AF, L, rows, rank = _factor(A, side, spans)
         if not settled:
             status = NOT_SETTLED
