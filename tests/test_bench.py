@@ -73,3 +73,5 @@ def test_split_stats_part_the_ticks_by_active_bounds() -> None:
     assert parts["bounds_free"]["ticks"] == 30 and parts["bounds_active"]["ticks"] == 10
     assert parts["bounds_free"]["tick_us_max"] == pytest.approx(20.0)
     assert parts["bounds_active"]["tick_us_median"] == pytest.approx(500.0)
+    assert parts["all"]["ticks"] == 40 and parts["all"]["tick_us_median"] == pytest.approx(20.0)
+    assert parts["all"]["tick_us_max"] == pytest.approx(500.0)

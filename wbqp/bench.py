@@ -64,10 +64,11 @@ def stats(ticks_s: np.ndarray) -> dict[str, float]:
 
 def split_stats(ticks_s: np.ndarray, active: np.ndarray) -> dict[str, dict[str, float | int]]:
     """The ticks after the warm-up, split by whether a joint bound is active in their
-    solution: count, median, p95, p99 and max [us] of each part (empty parts: count 0)."""
+    solution, and all of them: count, median, p95, p99 and max [us] of each part (empty
+    parts: count 0)."""
     us, bound = np.asarray(ticks_s[WARMUP:]) * 1e6, np.asarray(active[WARMUP:]) > 0
     parts: dict[str, dict[str, float | int]] = {}
-    for name, part in (("bounds_free", us[~bound]), ("bounds_active", us[bound])):
+    for name, part in (("bounds_free", us[~bound]), ("bounds_active", us[bound]), ("all", us)):
         parts[name] = {"ticks": len(part)}
         if len(part):
             parts[name] |= {

@@ -535,14 +535,16 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
                 f"{median / floor:.1f}",
             )
         out.print(table)
-        for part in ("bounds_free", "bounds_active"):
+        for part in ("bounds_free", "bounds_active", "all"):
             figures = row["qp"][part]
             if figures["ticks"]:
+                ratio = figures["tick_us_p99"] / figures["tick_us_median"]
                 out.print(
                     f"  qp, {part.replace('_', '-')} ticks ({figures['ticks']}): median "
                     f"{figures['tick_us_median']:.1f}, p95 {figures['tick_us_p95']:.1f}, "
-                    f"p99 {figures['tick_us_p99']:.1f}, max {figures['tick_us_max']:.1f} us "
-                    f"({figures['tick_us_median'] / placo:.2f} of placo's median)"
+                    f"p99 {figures['tick_us_p99']:.1f} ({ratio:.1f} x median), max "
+                    f"{figures['tick_us_max']:.1f} us ({figures['tick_us_median'] / placo:.2f} "
+                    "of placo's median)"
                 )
     for row in result["scaling"]:
         qp, fsem = row["qp"]["tick_us_median"], row["fsem"]["tick_us_median"]
