@@ -395,17 +395,12 @@ def _gram_search(
     x, side = _start(lb, ub, warm)
     free, held, AF, L, rows, rank = _factor(A, side, spans)
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
-    if len(free) == n:
-        if rank < 0:
-            return x, side, UNSURE
-        damping, regular = _damping_of(L, rows, spans, n)
-        if not regular:
-            return x, side, UNSURE
-    elif rank >= 0 and _safe(L, rows, spans):
+    if len(free) < n and rank >= 0 and _safe(L, rows, spans):
         damping = np.zeros(nlev + 1)
         rank0 = -1
     else:  # the dampings are those without bounds
-        L0, rows0, rank0 = gram_cholesky(gram(A), n, spans)
+        if len(free) < n:
+            L0, rows0, rank0 = gram_cholesky(gram(A), n, spans)
         if rank0 < 0:
             return x, side, UNSURE
         damping, regular = _damping_of(L0, rows0, spans, n)
