@@ -334,9 +334,10 @@ def _coordinates(
     AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int
 ) -> np.ndarray:
     """(Q^T v)[:t] = L_P^-1 A_F[rows[:t]] v, for A_F = L Q^T (t at most the pivots)."""
-    y = np.empty(t)
+    y = np.zeros(t)
     for i in range(t):
-        y[i] = np.dot(AF[rows[i]], v)
+        for h in range(len(v)):
+            y[i] += AF[rows[i], h] * v[h]
         for j in range(i):
             y[i] -= L[rows[i], j] * y[j]
         y[i] /= L[rows[i], i]
@@ -351,9 +352,8 @@ def _along(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, w: np.ndarray, t0: i
     nu = _back_substitute(L, rows, u)
     p = np.zeros(AF.shape[1])
     for i in range(len(u)):
-        a = AF[rows[i]]
         for h in range(len(p)):
-            p[h] += nu[i] * a[h]
+            p[h] += nu[i] * AF[rows[i], h]
     return p
 
 
