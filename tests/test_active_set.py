@@ -234,38 +234,10 @@ def test_the_two_searches_agree() -> None:
     assert decided > 250 and damped > 100
 
 
-def anchored_cascade(problem: Problem) -> tuple[np.ndarray | None, list[Level]]:
-    """The cascade with the damping's anchor made explicit (module docstring of
-    wbqp.solvers.active_set): before a damped level that follows an undamped one, a QP on
-    proxsuite (1e-10) finds that level's least-norm optimum, min ||x||^2 under the levels so
-    far; the damped level is pulled towards it. (The cascade's own 1e-10 regularisation
-    picks that point only to its tolerance.)"""
-    A, b, ends, xp, lb, ub = problem
-    reference = Reference()
-    levels = reference.levels(A, b, ends, xp)
-    damping = lexicographic_lstsq(levels, A.shape[1])[1]
-    n = A.shape[1]
-    eq_A: list[np.ndarray] = []
-    eq_b: list[np.ndarray] = []
-    x: np.ndarray | None = None
-    for k, level in enumerate(levels):
-        stacked = (np.vstack(eq_A), np.concatenate(eq_b)) if eq_A else (None, None)
-        if damping[k] > 0.0 and k > 0 and damping[k - 1] == 0.0:
-            x = reference.backend.solve(100 + k, np.eye(n), np.zeros(n), *stacked, lb, ub)
-        H = level.A.T @ level.A + (damping[k] + 1e-10) * np.eye(n)
-        g = -level.A.T @ level.b - (damping[k] * x if x is not None else 0.0)
-        x = reference.backend.solve(k, H, g, *stacked, lb, ub)
-        if x is None:
-            return None, levels
-        achieved = level.A @ x
-        eq_A.append(level.A)
-        eq_b.append(level.b if np.linalg.norm(achieved - level.b) <= 1e-7 else achieved)
-    return x, levels
-
-
 def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum() -> None:
     """A first level with freedom left, then a damped one (two rows nearly parallel), with
-    bounds that bind: both searches equal the anchored cascade level by level to 1e-6."""
+    bounds that bind: both searches equal the cascade on proxsuite, which finds the anchor
+    by a least-norm QP of its own, level by level to 1e-6."""
     rng = np.random.default_rng(11)
     checked = 0
     for _ in range(60):
@@ -276,7 +248,7 @@ def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum()
         centre, width = 0.5 * damped_hierarchy(A, b, ends, xp), rng.uniform(0.05, 0.5, n)
         lb, ub = np.minimum(centre - width, -0.01), np.maximum(centre + width, 0.01)  # 0 inside
         problem = (A, b, ends, xp, lb, ub)
-        reference, levels = anchored_cascade(problem)
+        reference, levels, _ = Reference().solve(problem)
         if reference is None or not np.all(np.isfinite(reference)):
             continue
         for level_by_level in (False, True):

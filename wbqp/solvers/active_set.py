@@ -36,9 +36,9 @@ caller runs the cascade on a QP backend instead. D is represented in one of two 
     multipliers from Z_k[W]^T mu = Z_k^T g in least squares.
 
 Damping (the cascade's): level k is damped towards the solution of the level before, x_{k-1}*:
-the damped level's, which is unique, or an undamped level's least-norm optimum (the point
-the cascade's regularisation picks, found by a least-norm level, A = I and b = 0, before
-the damped one), or x = 0 for the first level. So the result does not depend on where the
+the damped level's, which is unique, or an undamped level's least-norm optimum (found by a
+least-norm level, A = I and b = 0, before the damped one; `QpSolver._cascade` solves a QP
+for it), or x = 0 for the first level. So the result does not depend on where the
 search starts, and it starts on the bounds the previous tick's solution held (`warm`):
 that changes only how many steps it takes.
 """
