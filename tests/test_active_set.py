@@ -4,19 +4,15 @@ bounds bind: every level's residual to 1e-6, no bound crossed by more than 1e-9.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from wbqp.controller import Controller
+from wbqp.bench import bound_ticks
 from wbqp.kernels.linalg import gram_cholesky
-from wbqp.roles import N_SLOTS
 from wbqp.solvers.active_set import SETTLED, UNSURE, _gram_search, _spans, bounded_hierarchy
 from wbqp.solvers.backends import make_backend
-from wbqp.solvers.hierarchy import INSIDE, damped_hierarchy
+from wbqp.solvers.hierarchy import damped_hierarchy
 from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
-from wbqp.taskfile import load_task
 
 from .conftest import TASKS
 
@@ -126,35 +122,12 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
     assert checked > 100 and damped > 30
 
 
-def recorded(path: Path) -> list[Problem]:
-    """The problems of every tick of a task file where the shortcut left the bounds (run on
-    the cascade, so that each such tick reaches `QpSolver.finish` in Python)."""
-    task, robot = load_task(path)
-    solver = QpSolver(robot, backend="daqp")
-    ctl = Controller.of_task(task, robot, "qp", backend=solver)
-    problems: list[Problem] = []
-    finish = solver.finish
-
-    def capture(kin, cmd, lb, ub):  # type: ignore[no-untyped-def]
-        A, b, _, _, index = solver.stack(kin, cmd)
-        xp = solver.posture_gain * (solver.q_nominal - kin.q[7:])
-        if solver.resolution(kin, cmd, xp, lb, ub)[1] != INSIDE:
-            problems.append((A, b, index[:N_SLOTS].copy(), xp, lb.copy(), ub.copy()))
-        return finish(kin, cmd, lb, ub)
-
-    solver.finish = capture  # type: ignore[method-assign]
-    q = ctl.q0
-    for _ in range(ctl.n_ticks or 0):
-        q = ctl.step(q).q_next
-    return problems
-
-
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
 def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
     """Every third tick, cold and warm-started from the tick before's sides: both equal the
     cascade, and they are the same rates, damped ticks included (the damping's anchor is
     the level above's least-norm optimum, wherever the search starts)."""
-    problems = recorded(TASKS / f"{name}.yaml")
+    problems = bound_ticks(TASKS / f"{name}.yaml")
     assert len(problems) > 20
     warm = COLD
     warmed = damped = 0

@@ -30,11 +30,13 @@ from wbqp.kinematics import LWA
 from wbqp.record import Measures, summary
 from wbqp.robot import Robot
 from wbqp.robot_config import models_share
+from wbqp.roles import N_SLOTS
 from wbqp.run import run
 from wbqp.solvers.backends import available_backends
+from wbqp.solvers.hierarchy import INSIDE
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile, load_task
-from wbqp.types import FEET, HANDS, LIMBS
+from wbqp.types import FEET, HANDS, LIMBS, FloatArray, IntArray
 
 ROOT = Path(__file__).resolve().parent.parent
 WARMUP = 20  # ticks left out of the statistics
@@ -55,6 +57,34 @@ def stacks(tasks_dir: Path) -> list[Stack]:
         Stack("talos_hands_out_of_reach", tasks_dir / "hands_out_of_reach.yaml"),  # bounds bind
         Stack("talos_deep_squat", tasks_dir / "deep_squat.yaml"),  # bounds bind
     ]
+
+
+BoundProblem = tuple[FloatArray, FloatArray, IntArray, FloatArray, FloatArray, FloatArray]
+
+
+def bound_ticks(path: Path, acceleration: float = 0.0, braking: float = 20.0) -> list[BoundProblem]:
+    """The active set's problems (A, b, level ends, x_posture, lb, ub) at every tick of a
+    task file where the hierarchy without bounds leaves them; `acceleration`, `braking`
+    the limits' a_max [rad/s^2]. The run goes through the cascade on daqp in Python, so
+    that each tick reaches `QpSolver.finish`."""
+    task, robot = load_task(path)
+    solver = QpSolver(robot, backend="daqp", acceleration_limit=acceleration, braking=braking)
+    ctl = Controller.of_task(task, robot, "qp", backend=solver)
+    problems: list[BoundProblem] = []
+    finish = solver.finish
+
+    def capture(kin: Any, cmd: Any, lb: FloatArray, ub: FloatArray) -> Any:
+        A, b, _, _, index = solver.stack(kin, cmd)
+        xp = solver.posture_gain * (solver.q_nominal - kin.q[7:])
+        if solver.resolution(kin, cmd, xp, lb, ub)[1] != INSIDE:
+            problems.append((A, b, index[:N_SLOTS].copy(), xp, lb.copy(), ub.copy()))
+        return finish(kin, cmd, lb, ub)
+
+    solver.finish = capture  # type: ignore[method-assign]
+    q = ctl.q0
+    for _ in range(ctl.n_ticks or 0):
+        q = ctl.step(q).q_next
+    return problems
 
 
 def stats(ticks_s: np.ndarray) -> dict[str, float]:
