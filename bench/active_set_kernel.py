@@ -4,48 +4,92 @@ task with limits.acceleration 20, limits.braking 2), each tick warm-started from
 before as in the compiled tick, the best of seven passes per tick, in us.
 
     python bench/active_set_kernel.py
+    python bench/active_set_kernel.py --against ../old  # another checkout, interleaved
+
+`--against DIR` times DIR's wbqp/solvers/active_set.py beside this one in the same process
+(e.g. `git worktree add ../old HEAD~1`), passes interleaved: this VM's speed moves by up to
+2x between runs, so compare within one.
 """
 
 from __future__ import annotations
 
+import argparse
+import importlib.util
 import time
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
+import wbqp.solvers.active_set
 from wbqp.bench import BoundProblem, bound_ticks
-from wbqp.solvers.active_set import bounded_hierarchy
 
 ROOT = Path(__file__).resolve().parent.parent
-SOLVE: Any = bounded_hierarchy  # (numba's dispatcher, untyped)
+PASSES = 7
 
 
-def kernel_us(problems: list[BoundProblem], passes: int = 7) -> np.ndarray:
-    """Each tick's best time over `passes` warm-started passes [us]."""
-    cold = np.zeros(0, dtype=np.int64)
-    SOLVE(*problems[0], cold)  # compiled before timing
-    times = np.zeros((passes, len(problems)))
-    for k in range(passes):
-        warm = cold
-        for j, problem in enumerate(problems):
-            start = time.perf_counter()
-            warm = SOLVE(*problem, warm)[1]
-            times[k, j] = time.perf_counter() - start
-    return np.asarray(times.min(axis=0) * 1e6)
+def load(checkout: Path) -> ModuleType:
+    """The active set of another checkout (its kernels from this one's wbqp.kernels)."""
+    path = checkout / "wbqp" / "solvers" / "active_set.py"
+    spec = importlib.util.spec_from_file_location("active_set_against", path)
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"no active set at {path}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def cold(module: ModuleType) -> np.ndarray:
+    """The module's empty warm start: a trail (2-d) where it has `stages`, else sides."""
+    return np.zeros((0, 0) if hasattr(module, "stages") else 0, dtype=np.int64)
+
+
+def one_pass(module: ModuleType, problems: list[BoundProblem]) -> np.ndarray:
+    """Each tick's time [s], warm-started from the tick before."""
+    solve: Any = module.bounded_hierarchy  # (numba's dispatcher, untyped)
+    times = np.zeros(len(problems))
+    warm = cold(module)
+    for j, problem in enumerate(problems):
+        start = time.perf_counter()
+        warm = solve(*problem, warm)[1]
+        times[j] = time.perf_counter() - start
+    return times
+
+
+def kernel_us(modules: list[ModuleType], problems: list[BoundProblem]) -> list[np.ndarray]:
+    """Each module's best time per tick over PASSES passes [us], the modules' passes
+    interleaved."""
+    for module in modules:
+        module.bounded_hierarchy(*problems[0], cold(module))  # compiled before timing
+    times = np.full((len(modules), len(problems)), np.inf)
+    for _ in range(PASSES):
+        for i, module in enumerate(modules):
+            times[i] = np.minimum(times[i], one_pass(module, problems))
+    return [row * 1e6 for row in times]
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--against", type=Path, help="another checkout of wbqp, timed beside")
+    args = parser.parse_args()
+    modules = [wbqp.solvers.active_set]
+    names = ["this checkout"]
+    if args.against:
+        modules.append(load(args.against))
+        names.append(str(args.against))
     hands, squat = ROOT / "tasks" / "hands_out_of_reach.yaml", ROOT / "tasks" / "deep_squat.yaml"
     cases = {
         "hands out of reach": bound_ticks(hands),
         "deep squat": bound_ticks(squat),
         "hands, acceleration 20, braking 2": bound_ticks(hands, 20.0, 2.0),
     }
-    print("| ticks | median | p90 | p95 | p99 | max |")
+    print("| ticks | kernel | median | p90 | p95 | p99 | max |")
     for name, problems in cases.items():
-        figures = np.percentile(kernel_us(problems), [50, 90, 95, 99, 100])
-        print(f"| {name} ({len(problems)}) | " + " | ".join(f"{v:.1f}" for v in figures) + " |")
+        for label, us in zip(names, kernel_us(modules, problems), strict=True):
+            figures = np.percentile(us, [50, 90, 95, 99, 100])
+            row = " | ".join(f"{v:.1f}" for v in figures)
+            print(f"| {name} ({len(problems)}) | {label} | {row} |")
 
 
 if __name__ == "__main__":

@@ -9,7 +9,14 @@ import pytest
 
 from wbqp.bench import bound_ticks
 from wbqp.kernels.linalg import gram_cholesky
-from wbqp.solvers.active_set import SETTLED, UNSURE, _gram_search, _spans, bounded_hierarchy
+from wbqp.solvers.active_set import (
+    SETTLED,
+    UNSURE,
+    _gram_search,
+    _spans,
+    bounded_hierarchy,
+    stages,
+)
 from wbqp.solvers.backends import make_backend
 from wbqp.solvers.hierarchy import damped_hierarchy
 from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
@@ -17,7 +24,7 @@ from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
 from .conftest import TASKS
 
 Problem = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-COLD = np.zeros(0, dtype=np.int64)  # no warm start
+COLD = np.zeros((0, 0), dtype=np.int64)  # no warm start
 
 
 class Reference:
@@ -87,23 +94,30 @@ def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray) -> None:
     """x within the bounds to 1e-9, and lexicographically no worse than the cascade on
     proxsuite (1e-10) and on daqp: every level's residual equal to 1e-6, unless a backend
     left a level above short of its optimum (proxsuite by its tolerance, 2e-8, which frees
-    the levels below by up to 1e-5; daqp on some near-degenerate ticks). A backend's answer
-    that crosses a bound by over 1e-9 solved a wider problem and is not compared (daqp's
-    do, by up to 1e-6, on some random damped ones); proxsuite's always is."""
+    the levels below by up to 1e-5; daqp on some near-degenerate ticks). proxsuite's answer
+    is always compared; daqp's is not where it solved another problem: where it crosses a
+    bound by over 1e-9 (by up to 1e-6 on some random damped ones), or where its residual
+    on a damped level differs from proxsuite's by over 1e-9 (that level's optimum is
+    unique; on some random damped ones, by 1e-8, which moves the levels below by 1e-6)."""
     _, _, _, _, lb, ub = problem
     assert np.all(x >= lb - 1e-9) and np.all(x <= ub + 1e-9)
-    for backend in ("proxsuite", "daqp"):
-        reference, levels, _ = Reference(backend).solve(problem)
-        within = reference is not None and np.all(reference >= lb - 1e-9)
-        if within and np.all(reference <= ub + 1e-9):
-            assert lexicographically_no_worse(x, reference, levels), backend
-        else:
-            assert backend == "daqp"
+    tight, levels, damping = Reference("proxsuite").solve(problem)
+    assert tight is not None and np.all(tight >= lb - 1e-9) and np.all(tight <= ub + 1e-9)
+    assert lexicographically_no_worse(x, tight, levels), "proxsuite"
+    loose = Reference("daqp").solve(problem)[0]
+    if loose is None or np.any(loose < lb - 1e-9) or np.any(loose > ub + 1e-9):
+        return
+    for level, lam2 in zip(levels, damping, strict=True):
+        theirs, tights = (np.linalg.norm(level.A @ v - level.b) for v in (loose, tight))
+        if lam2 > 0.0 and abs(theirs - tights) > 1e-9 * (1.0 + tights):
+            return
+    assert lexicographically_no_worse(x, loose, levels), "daqp"
 
 
 @pytest.mark.parametrize("seed", range(4))
 def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
-    """Random problems, half of them damped, cold and warm-started from a random side."""
+    """Random problems, half of them damped, cold and warm-started from a random trail (a
+    random side at the end of each stage)."""
     rng = np.random.default_rng(seed)
     checked = damped = 0
     for trial in range(150):
@@ -112,7 +126,7 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
         if reference is None:
             continue
         x, _, status = bounded_hierarchy(*problem, COLD)
-        warm = rng.integers(-1, 2, size=len(x))
+        warm = rng.integers(-1, 2, size=(stages(len(problem[2])), len(x)))
         x_warm, _, warm_status = bounded_hierarchy(*problem, warm)
         assert status == warm_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
@@ -124,7 +138,7 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
 
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
 def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
-    """Every third tick, cold and warm-started from the tick before's sides: both equal the
+    """Every third tick, cold and warm-started from the tick before's trail: both equal the
     cascade, and they are the same rates, damped ticks included (the damping's anchor is
     the level above's least-norm optimum, wherever the search starts)."""
     problems = bound_ticks(TASKS / f"{name}.yaml")
@@ -133,12 +147,13 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
     warmed = damped = 0
     for before, problem in zip(problems[::3], problems[1::3], strict=False):
         warm = bounded_hierarchy(*before, warm)[1]
-        x, side, status = bounded_hierarchy(*problem, warm)
+        x, trail, status = bounded_hierarchy(*problem, warm)
         cold, _, cold_status = bounded_hierarchy(*problem, COLD)
         assert status == cold_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
         assert_equal_to_the_cascade(problem, cold)
         _, _, _, _, lb, ub = problem
+        side = trail[-1]
         assert np.all(x[side < 0] == lb[side < 0]) and np.all(x[side > 0] == ub[side > 0])
         if np.any(warm):
             np.testing.assert_allclose(x, cold, atol=1e-9)
@@ -186,7 +201,8 @@ def test_the_two_searches_agree() -> None:
     decided = damped = 0
     for trial in range(400):
         A, b, ends, xp, lb, ub = problem = random_problem(rng, damped=trial % 2 == 1)
-        x, _, status = _gram_search(A, b, _spans(ends), xp, lb, ub, COLD)
+        trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
+        x, _, status = _gram_search(A, b, _spans(ends), xp, lb, ub, COLD, trail)
         if np.linalg.matrix_rank(A[: ends[-1]]) < min(ends[-1], A.shape[1]):
             assert status == UNSURE
         if status == UNSURE:

@@ -66,7 +66,7 @@ from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS
 from wbqp.scenario import GRAVITY, References, Scenario
 from wbqp.solvers import Solution, Solver
-from wbqp.solvers.active_set import bounded_hierarchy
+from wbqp.solvers.active_set import bounded_hierarchy, stages
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.hierarchy import damped_hierarchy
 from wbqp.solvers.qp import QpSolver
@@ -440,7 +440,7 @@ class Controller:
             solver.resolve(kin, cmd, lb, ub)
             A, b, _, _, index = solver.stack(kin, cmd)  # the active set's kernels
             tight = np.full(A.shape[1], 1e-3)
-            warm = np.zeros(A.shape[1], dtype=np.int64)
+            warm = np.zeros((stages(N_SLOTS), A.shape[1]), dtype=np.int64)
             bounded_hierarchy(A, b, index[:N_SLOTS], np.zeros(A.shape[1]), -tight, tight, warm)
             n = len(lb)  # and the damped hierarchy's SVD, which loads LAPACK on its first call
             damped_hierarchy(np.eye(1, n), np.zeros(1), np.ones(4, dtype=np.int64), np.zeros(n))

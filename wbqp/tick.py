@@ -36,7 +36,7 @@ from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS
 from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
-from wbqp.solvers.active_set import SETTLED, bounded_hierarchy
+from wbqp.solvers.active_set import SETTLED, bounded_hierarchy, stages
 from wbqp.solvers.fsem import FsemSolver, fsem_rates
 from wbqp.solvers.hierarchy import (
     bounded_velocity,
@@ -62,7 +62,7 @@ CONSTANTS = (
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
-    *("v", "u", "twists", "w_d", "bounds", "residuals", "side"),
+    *("v", "u", "twists", "w_d", "bounds", "residuals", "trail"),
 )
 
 
@@ -162,16 +162,16 @@ def compiled_tick(
         )
         lb, ub = k.bounds[0], k.bounds[1]
         solved = False
-        if k.shortcut and not np.any(k.side):  # bounds held last tick: likely again
+        if k.shortcut and not np.any(k.trail[-1]):  # bounds held last tick: likely again
             x, exact = qp_equality_solution(A, b, x_posture)
             solved = exact and bounded_velocity(x, lb, ub, B, c1, k.v)
             if solved:
-                k.side[:] = 0  # no bound held: the next warm start is cold
+                k.trail[:] = 0  # no bound held: the next warm start is cold
         if not solved:  # near a singularity (damped, level by level), or the bounds bind
             if not k.active_set:
                 return CASCADE, q
-            x, side, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub, k.side)
-            k.side[:] = side  # the next tick's warm start
+            x, trail, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail)
+            k.trail[:] = trail  # the next tick's warm start
             if settled != SETTLED:
                 return CASCADE, q
             bounded_velocity(x, lb, ub, B, c1, k.v)
@@ -325,7 +325,7 @@ class CompiledTick(Tick):
         self.w_d = np.zeros(3)
         self.bounds = np.zeros((2, nj))
         self.residuals = np.zeros(N_SLOTS)
-        self.side = np.zeros(nj, dtype=np.int64)  # the active set's warm start
+        self.trail = np.zeros((stages(N_SLOTS), nj), dtype=np.int64)  # the active set's warm start
         self._kin: Kinematics | None = None
         self._constants: TickConstants | None = None
 
@@ -341,7 +341,7 @@ class CompiledTick(Tick):
             *(ctl.kp, ctl.kc, ctl.dt, ctl.u_prev, ctl.c_prev),
             *self._solver_args,
             *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
-            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals, self.side),
+            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals, self.trail),
         )
 
     def __call__(

@@ -15,9 +15,10 @@ that keep the rates W held on a bound there:
      lower bound, > 0 on an upper) leaves W, the largest first (in part 1, where D is
      empty, all of them at once); none: the level is done.
 
-Each level's objective falls at every step, so the search ends; W passes from level to
-level. A search that exceeds MAX_ITERATIONS steps on a level says so (NOT_SETTLED) and the
-caller runs the cascade on a QP backend instead. D is represented in one of two ways:
+Each level's objective falls at every step after at most one jump (below), so the search
+ends; W passes from level to level. A search that exceeds MAX_ITERATIONS steps on a level
+says so (NOT_SETTLED) and the caller runs the cascade on a QP backend instead. D is
+represented in one of two ways:
 
   - part 1, `_gram_search`: the LQ factor L of A's columns of the free rates F,
     A[:, F] = L Q^T, from the Cholesky factor of their Gram matrix A_F A_F^T pivoting
@@ -39,8 +40,15 @@ Damping (the cascade's): level k is damped towards the solution of the level bef
 the damped level's, which is unique, or an undamped level's least-norm optimum (found by a
 least-norm level, A = I and b = 0, before the damped one; `QpSolver._cascade` solves a QP
 for it), or x = 0 for the first level. So the result does not depend on where the
-search starts, and it starts on the bounds the previous tick's solution held (`warm`):
-that changes only how many steps it takes.
+search starts, and a warm start changes only how many steps it takes. The warm start is
+the previous tick's trail, W at the end of each stage (a level, or its anchor): the search
+starts on the bounds the previous tick's solution held, and where a stage would first
+change W (a bound joins or leaves), it tries instead the W that stage ended with on the
+previous tick (`_jump`): the stage's optimum with those rates held, the levels above kept
+at what they achieve. Where that point is within the bounds (after at most JUMP_TRIES
+tries, each holding the rates the one before crossed), the search goes on from it; else
+from where it was. One jump replaces the bound-by-bound steps of a stage whose active set
+moved little since the previous tick (on acceleration windows, 17 factors a tick -> 3).
 """
 
 from __future__ import annotations
@@ -66,6 +74,9 @@ UNSURE = 2  # _gram_search's: `_level_by_level` decides
 MAX_ITERATIONS = 100  # steps on one level
 MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
 PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: use the SVD
+JUMP_TOL = 1e-10  # a jump's change of the rows above, relative to their largest value
+BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
+JUMP_TRIES = 3  # a jump's points tried, each with the rates the one before crossed held
 
 
 @njit(cache=True)
@@ -330,18 +341,26 @@ def _back_substitute(L: np.ndarray, rows: np.ndarray, c: np.ndarray) -> np.ndarr
 
 
 @njit(cache=True)
-def _coordinates(
-    AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int
-) -> np.ndarray:
-    """(Q^T v)[:t] = L_P^-1 A_F[rows[:t]] v, for A_F = L Q^T (t at most the pivots)."""
-    y = np.zeros(t)
-    for i in range(t):
-        for h in range(len(v)):
-            y[i] += AF[rows[i], h] * v[h]
+def _forward(L: np.ndarray, rows: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """y with L_P y = z, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(z)."""
+    y = z.copy()
+    for i in range(len(z)):
         for j in range(i):
             y[i] -= L[rows[i], j] * y[j]
         y[i] /= L[rows[i], i]
     return y
+
+
+@njit(cache=True)
+def _coordinates(
+    AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int
+) -> np.ndarray:
+    """(Q^T v)[:t] = L_P^-1 A_F[rows[:t]] v, for A_F = L Q^T (t at most the pivots)."""
+    z = np.zeros(t)
+    for i in range(t):
+        for h in range(len(v)):
+            z[i] += AF[rows[i], h] * v[h]
+    return _forward(L, rows, z)
 
 
 @njit(cache=True)
@@ -378,6 +397,173 @@ def _factor(
 
 
 @njit(cache=True)
+def _direction(
+    A: np.ndarray,
+    b: np.ndarray,
+    AF: np.ndarray,
+    L: np.ndarray,
+    rows: np.ndarray,
+    free: np.ndarray,
+    x: np.ndarray,
+    stage: np.ndarray,
+    lam2: float,
+    target: np.ndarray,
+    anchor: np.ndarray,
+) -> tuple[np.ndarray, bool]:
+    """Step 1 of part 1: the step of the free rates from x to the stage's optimum in
+    D = Q[:, c:], damped by lam2 towards `anchor`, for `stage` = (s, e, c, r, norm): the
+    level's rows s:e, its r pivots from c, and norm = 1 for min ||x - target||^2 (A = I);
+    and whether it is well defined (else part 2 decides)."""
+    s, e, c, r, norm = stage[0], stage[1], stage[2], stage[3], stage[4]
+    if norm:
+        return _off(AF, L, rows, (target - x)[free], c), True
+    if lam2 == 0.0 and r == e - s:  # a pivot each row: met, by substitution
+        z = b[rows[c : c + r]] - mv(A[rows[c : c + r]], x)
+        return _along(AF, L, rows, _forward(L[:, c:], rows[c:], z), c), True
+    residual = b[s:e] - mv(A[s:e], x)
+    Mt = np.ascontiguousarray(L[s:e, c : c + r].T)
+    rhs = mv(Mt, residual)
+    drift = (x - anchor)[free]
+    y = _coordinates(AF, L, rows, drift, c + r) if lam2 > 0.0 else drift[:0]
+    if lam2 > 0.0:
+        rhs -= lam2 * y[c:]
+    F, ok = _cholesky(gram(Mt), lam2)
+    if not ok:
+        return drift, False
+    if lam2 > 0.0:  # where the level does not reach: back to the anchor
+        y[c:] += _solve(F, rhs)  # p = Q[:, c:c+r] z - (drift's part off Q[:, :c+r])
+        return _along(AF, L, rows, y, 0) - drift, True
+    return _along(AF, L, rows, _solve(F, rhs), c), True
+
+
+@njit(cache=True)
+def _stage(rows: np.ndarray, spans: np.ndarray, k: int, anchoring: bool, m: int) -> np.ndarray:
+    """`_direction`'s (s, e, c, r, norm) of level k (k = len(spans): the posture level), or
+    of its anchor, on `gram_cholesky`'s pivot rows."""
+    first, count = _pivots(rows, spans)
+    s, e = (spans[k, 0], spans[k, 1]) if k < len(spans) else (m, m)
+    norm = anchoring or k == len(spans)
+    r = 0 if anchoring else count[k]
+    return np.array([s, e, first[k], r, 1 if norm else 0])
+
+
+@njit(cache=True)
+def _jump(
+    A: np.ndarray,
+    b: np.ndarray,
+    spans: np.ndarray,
+    k: int,
+    anchoring: bool,
+    lam2: float,
+    target: np.ndarray,
+    anchor: np.ndarray,
+    x: np.ndarray,
+    side: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    new: np.ndarray,
+) -> tuple[
+    bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int
+]:
+    """The stage's optimum with the rates `new` holds, the levels above kept at what they
+    achieve at x: x' on the held bounds, then Q[:, :c] y with L_P y = A_P (x - x') puts the
+    pivot rows above back, then step 1 in D. Where that point leaves some free rates'
+    bounds, they join `new` on them and it is tried again, up to JUMP_TRIES times. Returns
+    whether a point was found within the bounds with every row above back to JUMP_TOL, it,
+    its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows and rank there."""
+    new = new.copy()
+    for _ in range(JUMP_TRIES):
+        free, held, AF, L, rows, rank = _factor(A, new, spans)
+        refused = (False, x, side, free, held, AF, L, rows, rank)
+        if rank < 0:
+            return refused
+        x_new = x.copy()
+        for i in held:
+            x_new[i] = lb[i] if new[i] < 0 else ub[i]
+        stage = _stage(rows, spans, k, anchoring, A.shape[0])
+        s, c = stage[0], stage[2]
+        x_new[free] += _along(AF, L, rows, _forward(L, rows, mv(A[rows[:c]], x - x_new)), 0)
+        if c < len(free):
+            p, ok = _direction(A, b, AF, L, rows, free, x_new, stage, lam2, target, anchor)
+            if not ok:
+                return refused
+            x_new[free] += p
+        above = mv(A[:s], x)
+        if s and np.max(np.abs(mv(A[:s], x_new) - above)) > JUMP_TOL * (
+            1.0 + np.max(np.abs(above))
+        ):
+            return refused
+        within = True
+        for i in free:
+            if x_new[i] < lb[i] - BOUND_TOL or x_new[i] > ub[i] + BOUND_TOL:
+                new[i] = -1 if x_new[i] < lb[i] else 1
+                within = False
+        if within:
+            for i in free:
+                x_new[i] = min(max(x_new[i], lb[i]), ub[i])
+            return True, x_new, new, free, held, AF, L, rows, rank
+    return refused
+
+
+@njit(cache=True)
+def _held_multipliers(
+    A: np.ndarray,
+    b: np.ndarray,
+    AF: np.ndarray,
+    L: np.ndarray,
+    rows: np.ndarray,
+    L0: np.ndarray,
+    rows0: np.ndarray,
+    free: np.ndarray,
+    held: np.ndarray,
+    side: np.ndarray,
+    x: np.ndarray,
+    stage: np.ndarray,
+    lam2: float,
+    target: np.ndarray,
+    anchor: np.ndarray,
+) -> tuple[np.ndarray, float]:
+    """Step 3 of part 1: the held rates' multipliers at the stage's optimum on D, signed so
+    that over tol is wrong (g = A_<k^T nu + E_W mu, g the stage's gradient), and tol. Where
+    every row above has a pivot (c = s), nu solves L_P^T nu = (Q^T g_F)[:s]; else the
+    multipliers are part 2's, P_WW mu = (P g)_W with P = Z_k Z_k^T the projection on what
+    A[:s] leaves free, from all the columns' factor L0 (pivot rows rows0)."""
+    s, e, c, norm = stage[0], stage[1], stage[2], stage[4]
+    if norm:
+        g = x - target
+        error = g[:0]
+    else:
+        error = mv(A[s:e], x) - b[s:e]
+        g = mv(np.ascontiguousarray(A[s:e].T), error)
+        if lam2 > 0.0:
+            g += lam2 * (x - anchor)
+    tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
+    if c == s:
+        if norm:
+            q = _coordinates(AF, L, rows, g[free], s)
+        else:
+            q = mv(np.ascontiguousarray(L[s:e, :s].T), error)
+            if lam2 > 0.0:
+                q += lam2 * _coordinates(AF, L, rows, (x - anchor)[free], s)
+        nu = _back_substitute(L, rows, q)
+        for i in held:
+            for j in range(s):
+                g[i] -= A[rows[j], i] * nu[j]
+        return side[held] * g[held], tol
+    Y = np.empty((s, len(held)))  # L0_P^-1 A[:s, W]: P_WW = I - Y^T Y
+    for i in range(s):
+        Y[i] = A[rows0[i], held]
+        for j in range(i):
+            Y[i] -= L0[rows0[i], j] * Y[j]
+        Y[i] /= L0[rows0[i], i]
+    Yt = np.ascontiguousarray(Y.T)
+    P = np.eye(len(held)) - gram(Yt)
+    Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal equations;
+    F, ok = _cholesky(P, 0.0)  # else their least-norm solution)
+    return side[held] * (_solve(F, Pg) if ok else np.linalg.lstsq(P, Pg)[0]), tol
+
+
+@njit(cache=True)
 def _gram_search(
     A: np.ndarray,
     b: np.ndarray,
@@ -386,13 +572,16 @@ def _gram_search(
     lb: np.ndarray,
     ub: np.ndarray,
     warm: np.ndarray,
+    trail: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """`bounded_hierarchy` on the Cholesky factor of the free rates' Gram matrix (module
-    docstring, part 1). Returns x, side and SETTLED, NOT_SETTLED or UNSURE (a level
-    rank-deficient without bounds, or a pivot unclear: `_level_by_level` decides)."""
+    docstring, part 1); `warm`: the previous tick's `trail`, or empty; `trail` (filled): the
+    sides at the end of each stage. Returns x, the sides and SETTLED, NOT_SETTLED or UNSURE
+    (a level rank-deficient without bounds, or a pivot unclear: `_level_by_level` decides)."""
     n, m = A.shape[1], A.shape[0]
     nlev = len(spans)
-    x, side = _start(lb, ub, warm)
+    stages = len(trail)
+    x, side = _start(lb, ub, warm[-1] if len(warm) == stages else np.zeros(0, dtype=np.int64))
     free, held, AF, L, rows, rank = _factor(A, side, spans)
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     if len(free) < n and rank >= 0 and _safe(L, rows, spans):
@@ -415,50 +604,31 @@ def _gram_search(
         k = item // 2
         lam2 = damping[k]
         anchoring = item % 2 == 0
+        row = item if k < nlev else stages - 2 + item % 2  # its row of the trail
         if lam2 < 0.0 or (anchoring and not (k < nlev and lam2 > 0.0 and previous == 0.0)):
+            trail[row] = side
             continue  # (a level with no freedom left without bounds is not solved)
         norm = anchoring or k == nlev  # min ||x - target||^2: A = I, undamped
         target = zero if anchoring else x_posture
-        s, e = (spans[k, 0], spans[k, 1]) if k < nlev else (m, m)
+        s = spans[k, 0] if k < nlev else m  # the level's first row
         if not norm:
             anchor = zero if previous < 0.0 else x.copy()
             previous = lam2
         else:
             lam2 = 0.0
         settled = False
-        for _ in range(MAX_ITERATIONS):
+        guessing = len(warm) == stages  # the first change of W on this stage: try the previous
+        for _ in range(MAX_ITERATIONS):  # tick's W at its end instead (`_jump`)
             if rank < 0:
                 return x, side, UNSURE
             f = len(free)
-            first, count = _pivots(rows, spans)
-            c, r = (first[k], count[k]) if not anchoring else (first[k], 0)
+            stage = _stage(rows, spans, k, anchoring, m)
+            c, block = stage[2], -1  # (block: the free rate the step stops on)
             if c < f:  # step 1 in D = Q[:, c:], damped towards the anchor
-                if norm:
-                    p = _off(AF, L, rows, (target - x)[free], c)
-                elif lam2 == 0.0 and r == e - s:  # a pivot each row: met, by substitution
-                    z = b[rows[c : c + r]] - mv(A[rows[c : c + r]], x)
-                    for i in range(r):
-                        for j in range(i):
-                            z[i] -= L[rows[c + i], c + j] * z[j]
-                        z[i] /= L[rows[c + i], c + i]
-                    p = _along(AF, L, rows, z, c)
-                else:
-                    residual = b[s:e] - mv(A[s:e], x)
-                    Mt = np.ascontiguousarray(L[s:e, c : c + r].T)
-                    rhs = mv(Mt, residual)
-                    drift = (x - anchor)[free]
-                    y = _coordinates(AF, L, rows, drift, c + r) if lam2 > 0.0 else drift[:0]
-                    if lam2 > 0.0:
-                        rhs -= lam2 * y[c:]
-                    F, ok = _cholesky(gram(Mt), lam2)
-                    if not ok:
-                        return x, side, UNSURE
-                    if lam2 > 0.0:  # where the level does not reach: back to the anchor
-                        y[c:] += _solve(F, rhs)  # p = Q[:, c:c+r] z - (drift's part off
-                        p = _along(AF, L, rows, y, 0) - drift  # Q[:, :c+r])
-                    else:
-                        p = _along(AF, L, rows, _solve(F, rhs), c)
-                alpha, block, to = 1.0, -1, 0  # step 2
+                p, ok = _direction(A, b, AF, L, rows, free, x, stage, lam2, target, anchor)
+                if not ok:
+                    return x, side, UNSURE
+                alpha, to = 1.0, 0  # step 2
                 for h in range(f):
                     i = free[h]
                     if p[h] < 0.0 and x[i] + p[h] < lb[i]:
@@ -475,65 +645,47 @@ def _gram_search(
                 if block >= 0:
                     side[block] = to
                     x[block] = lb[block] if to < 0 else ub[block]
-                    free, held, AF, L, rows, rank = _factor(A, side, spans)
-                    continue
-            if np.all(decided[held]):
-                settled = True
-                break
-            if norm:  # step 3: the level's gradient g
-                g = x - target
-            else:
-                error = mv(A[s:e], x) - b[s:e]
-                g = mv(np.ascontiguousarray(A[s:e].T), error)
-                if lam2 > 0.0:
-                    g += lam2 * (x - anchor)
-            tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
-            unique = c == s  # every row above has a pivot: nu from the triangle
-            if unique:  # L_P^T nu = (Q^T g_F)[:s]
-                if norm:
-                    q = _coordinates(AF, L, rows, g[free], s)
-                else:
-                    q = mv(np.ascontiguousarray(L[s:e, :s].T), error)
-                    if lam2 > 0.0:
-                        q += lam2 * _coordinates(AF, L, rows, (x - anchor)[free], s)
-                nu = _back_substitute(L, rows, q)
-                for i in held:
-                    for j in range(s):
-                        g[i] -= A[rows[j], i] * nu[j]
-                mu = side[held] * g[held]
-            else:  # rows above depend on others on F: part 2's multipliers, P_WW mu = (P g)_W
-                if rank0 < 0:  # with P = Z_k Z_k^T the projection on what A[:s] leaves free
+            if block < 0:  # step 3: the multipliers at the optimum on D
+                if np.all(decided[held]):
+                    settled = True
+                    break
+                unique = c == s  # every row above has a pivot: nu from the triangle
+                if not unique and rank0 < 0:  # else part 2's multipliers, from all columns
                     L0, rows0, rank0 = gram_cholesky(gram(A), n, spans)
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE
-                Y = np.empty((s, len(held)))  # L0_P^-1 A[:s, W]: P_WW = I - Y^T Y
-                for i in range(s):
-                    Y[i] = A[rows0[i], held]
-                    for j in range(i):
-                        Y[i] -= L0[rows0[i], j] * Y[j]
-                    Y[i] /= L0[rows0[i], i]
-                Yt = np.ascontiguousarray(Y.T)
-                P = np.eye(len(held)) - gram(Yt)
-                Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal
-                F, ok = _cholesky(P, 0.0)  # equations; else their least-norm solution)
-                mu = side[held] * (_solve(F, Pg) if ok else np.linalg.lstsq(P, Pg)[0])
-            worst, most = -1, tol  # the held rate whose multiplier has the most wrong sign
-            for j in range(len(held)):  # leaves; where D is empty every such one does
-                if not decided[held[j]] and mu[j] > tol:
-                    if c >= f:
-                        side[held[j]] = 0
-                    if mu[j] > most:
-                        worst, most = held[j], mu[j]
-            if worst >= 0:
-                side[worst] = 0
-            else:  # the level's optimum: its strictly held rates stay held below
-                for j in range(len(held)):  # (not where damped: that term leaves A_k x)
-                    decided[held[j]] |= unique and lam2 == 0.0 and not norm and mu[j] < -tol
-                settled = True
-                break
+                mu, tol = _held_multipliers(
+                    A, b, AF, L, rows, L0, rows0, free, held, side, x, stage, lam2, target, anchor
+                )
+                worst, most = -1, tol  # the held rate whose multiplier has the most wrong sign
+                for j in range(len(held)):  # leaves; where D is empty every such one does
+                    if not decided[held[j]] and mu[j] > tol:
+                        if c >= f:
+                            side[held[j]] = 0
+                        if mu[j] > most:
+                            worst, most = held[j], mu[j]
+                if worst >= 0:
+                    side[worst] = 0
+                else:  # the level's optimum: its strictly held rates stay held below
+                    for j in range(len(held)):  # (not where damped: that term leaves A_k x)
+                        decided[held[j]] |= unique and lam2 == 0.0 and not norm and mu[j] < -tol
+                    settled = True
+                    break
+            if guessing:
+                guessing = False
+                guess = np.where(decided | (lb >= ub), side, warm[row])
+                if np.any(guess != side):
+                    jump = _jump(
+                        A, b, spans, k, anchoring, lam2, target, anchor, x, side, lb, ub, guess
+                    )
+                    if jump[0]:
+                        x, side, free, held, AF, L, rows, rank = jump[1:]
+                        continue
             free, held, AF, L, rows, rank = _factor(A, side, spans)
         if not settled:
             status = NOT_SETTLED
+        trail[row] = side
+    trail[-1] = side
     return x, side, status
 
 
@@ -590,6 +742,13 @@ def _level_by_level(
 
 
 @njit(cache=True)
+def stages(levels: int) -> int:
+    """The rows of `bounded_hierarchy`'s trail for `levels` levels (len(ends)): each level's
+    anchor and the level, then the posture level's two."""
+    return 2 * levels + 2
+
+
+@njit(cache=True)
 def bounded_hierarchy(
     A: np.ndarray,
     b: np.ndarray,
@@ -601,15 +760,20 @@ def bounded_hierarchy(
     level_by_level: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The levels A[ends[k-1]:ends[k]] x = b, then x = x_posture, in strict priority within
-    lb <= x <= ub (module docstring). `warm`: the sides of an earlier solution (below), or
-    empty; `level_by_level`: skip the search over all levels at once. Returns x, the side of
-    each rate at the optimum (-1 on its lower bound, +1 on its upper, 0 free) and the
-    status."""
+    lb <= x <= ub (module docstring). `warm`: an earlier solution's trail (below), or an
+    empty 2-d array; `level_by_level`: skip the search over all levels at once. Returns
+    x, the trail and the status. The trail (`stages(len(ends))` rows, n columns) holds the side
+    of each rate (-1 on its lower bound, +1 on its upper, 0 free) at the end of each stage
+    of the search; its last row, those at the optimum."""
+    n = len(x_posture)
+    trail = np.zeros((stages(len(ends)), n), dtype=np.int64)
     status = UNSURE
     if not level_by_level:
-        x, side, status = _gram_search(A, b, _spans(ends), x_posture, lb, ub, warm)
+        x, side, status = _gram_search(A, b, _spans(ends), x_posture, lb, ub, warm, trail)
     if status == UNSURE:
-        x, side, status = _level_by_level(A, b, ends, x_posture, lb, ub, warm)
+        final = warm[-1] if len(warm) == len(trail) else np.zeros(0, dtype=np.int64)
+        x, side, status = _level_by_level(A, b, ends, x_posture, lb, ub, final)
+        trail[:] = side
     for i in range(len(x)):
         x[i] = min(max(x[i], lb[i]), ub[i])
-    return x, side, status
+    return x, trail, status

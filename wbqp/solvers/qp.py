@@ -37,7 +37,7 @@ from wbqp.limits import JointLimits
 from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS, SLOT_BODY, SLOT_COM, SLOT_STILL
 from wbqp.solvers import Solution
-from wbqp.solvers.active_set import SETTLED, bounded_hierarchy
+from wbqp.solvers.active_set import SETTLED, bounded_hierarchy, stages
 from wbqp.solvers.backends import ACTIVE_SET, CASCADE_FALLBACK, Backend, make_backend
 from wbqp.solvers.hierarchy import INSIDE, RANK_TOL, qp_resolution, qp_stack, slot_residuals
 from wbqp.types import LIMBS, FloatArray, IntArray
@@ -140,7 +140,7 @@ class QpSolver:
             robot, position_limits, velocity_limits, braking, acceleration_limit
         )
         self.rates: FloatArray | None = None  # the last `solve`'s joint rates (acceleration limits)
-        self.side = np.zeros(robot.model.nv - 6, dtype=np.int64)  # the active set's warm start
+        self.trail = np.zeros((stages(N_SLOTS), robot.model.nv - 6), dtype=np.int64)  # warm start
         self.posture_gain = posture_gain
         self.unconstrained_first = unconstrained_first
         self.regularization = regularization
@@ -167,8 +167,8 @@ class QpSolver:
                 )
         if self.active_set:
             A, b, B, c1, index = self.stack(kin, cmd)
-            x, self.side, settled = bounded_hierarchy(
-                A, b, index[:N_SLOTS], x_posture, lb, ub, self.side
+            x, self.trail, settled = bounded_hierarchy(
+                A, b, index[:N_SLOTS], x_posture, lb, ub, self.trail
             )
             if settled == SETTLED:
                 residuals = slot_residuals(A, b, x, index)
