@@ -10,12 +10,15 @@ import pytest
 from wbqp.bench import (
     WARMUP,
     check,
+    each_tick_best,
+    run_timed,
     split_stats,
     stats,
     time_floor,
     time_placo,
     time_planning,
     time_wbqp,
+    timed_figures,
 )
 from wbqp.taskfile import TaskFile, load_task
 
@@ -54,6 +57,23 @@ def test_bench_pieces_time_and_check(tmp_path: Path) -> None:
     assert time_floor(robot, robot.q_nominal, 100)["tick_us_median"] > 0
     planning = time_planning(robot, repeats=2)
     assert planning["walk_s"] >= 10.0 and planning["plan_ms_median"] > 0
+
+
+def test_each_tick_best_takes_the_shortest_time_of_each_tick(tmp_path: Path) -> None:
+    """Over repeats of the same ticks: each tick's best time, split as split_stats does;
+    runs that held different bounds are not the same ticks (None)."""
+    import numpy as np
+
+    task, robot = load_task(write_task(tmp_path, SHORT))
+    runs = [run_timed(task, robot, "qp") for _ in range(2)]
+    steady = each_tick_best(runs)
+    assert steady is not None
+    shortest = np.minimum(runs[0].tick_time[1:], runs[1].tick_time[1:])
+    assert steady == split_stats(shortest, runs[0].active_bounds[1:])
+    for rec in runs:
+        assert steady["all"]["tick_us_max"] <= timed_figures(rec, "qp")[0]["all"]["tick_us_max"]
+    runs[1].active_bounds[-1] += 1
+    assert each_tick_best(runs) is None
 
 
 def test_check_names_what_a_timed_run_broke() -> None:

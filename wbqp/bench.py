@@ -6,6 +6,8 @@ its own loop on the same references: per tick, its targets are set, `solve(True)
 `update_kinematics()` (the figure of NOTES). `floor` is the pinocchio kinematics a tick
 needs and nothing else. Medians and 95th percentiles are over the ticks after a warm-up,
 repeated `repeats` times (the best repeat is kept, the others absorb the machine's noise).
+The QP's ticks are also split by whether a bound is active, and `each_tick_best` holds the
+same split of each tick's best time over the repeats: the solver's own tail.
 Every timed run is checked afterwards: no limit crossed, support feet in place, no failure.
 `loop` is the whole per-tick cost of a `Controller.step` loop on the task file, as a user's
 loop pays it: the references, the ZMP estimate and the argument checks included.
@@ -27,7 +29,7 @@ import pinocchio as pin
 
 from wbqp.controller import Controller
 from wbqp.kinematics import LWA
-from wbqp.record import Measures, summary
+from wbqp.record import Measures, RunRecord, summary
 from wbqp.robot import Robot
 from wbqp.robot_config import models_share
 from wbqp.roles import N_SLOTS
@@ -92,13 +94,16 @@ def stats(ticks_s: np.ndarray) -> dict[str, float]:
     return {"tick_us_median": float(np.median(us)), "tick_us_p95": float(np.percentile(us, 95))}
 
 
+PARTS = ("bounds_free", "bounds_active", "all")  # split_stats' parts
+
+
 def split_stats(ticks_s: np.ndarray, active: np.ndarray) -> dict[str, dict[str, float | int]]:
     """The ticks after the warm-up, split by whether a joint bound is active in their
     solution, and all of them: count, median, p95, p99 and max [us] of each part (empty
     parts: count 0)."""
     us, bound = np.asarray(ticks_s[WARMUP:]) * 1e6, np.asarray(active[WARMUP:]) > 0
     parts: dict[str, dict[str, float | int]] = {}
-    for name, part in (("bounds_free", us[~bound]), ("bounds_active", us[bound]), ("all", us)):
+    for name, part in zip(PARTS, (us[~bound], us[bound], us), strict=True):
         parts[name] = {"ticks": len(part)}
         if len(part):
             parts[name] |= {
@@ -126,33 +131,54 @@ def check(s: dict[str, Any], solver: str) -> list[str]:
     return problems
 
 
+def run_timed(task: TaskFile, robot: Robot, solver: str, **qp: Any) -> RunRecord:
+    """One timed run of wbqp's `solver` on the task (the QP with the task's limits and the
+    options `qp`)."""
+    if solver != "qp":
+        return run(task, robot, solver)
+    limits = task.limits
+    return run(
+        task,
+        robot,
+        "qp",
+        solver=QpSolver(
+            robot,
+            position_limits=limits.position,
+            velocity_limits=limits.velocity,
+            acceleration_limit=limits.acceleration,
+            braking=limits.braking,
+            **qp,
+        ),
+    )
+
+
+def timed_figures(rec: RunRecord, solver: str) -> tuple[dict[str, Any], list[str]]:
+    """A timed run's figures (the QP's split by active bounds) and what it broke."""
+    timed: dict[str, Any] = stats(rec.tick_time[1:])
+    if solver == "qp":
+        timed |= split_stats(rec.tick_time[1:], rec.active_bounds[1:])
+    return timed, check(summary(rec, Measures(rec)), solver)
+
+
 def time_wbqp(
     task: TaskFile, robot: Robot, solver: str, repeats: int, **qp: Any
 ) -> tuple[dict[str, Any], list[str]]:
-    results, problems = [], []
+    results: list[dict[str, Any]] = []
+    problems: list[str] = []
     for _ in range(repeats):
-        if solver == "qp":
-            rec = run(
-                task,
-                robot,
-                "qp",
-                solver=QpSolver(
-                    robot,
-                    position_limits=task.limits.position,
-                    velocity_limits=task.limits.velocity,
-                    acceleration_limit=task.limits.acceleration,
-                    braking=task.limits.braking,
-                    **qp,
-                ),
-            )
-        else:
-            rec = run(task, robot, solver)
-        timed: dict[str, Any] = stats(rec.tick_time[1:])
-        if solver == "qp":
-            timed |= split_stats(rec.tick_time[1:], rec.active_bounds[1:])
+        timed, problems = timed_figures(run_timed(task, robot, solver, **qp), solver)
         results.append(timed)
-        problems = check(summary(rec, Measures(rec)), solver)
     return best(results), problems
+
+
+def each_tick_best(runs: list[RunRecord]) -> dict[str, dict[str, float | int]] | None:
+    """`split_stats` of each tick's shortest time over the runs of the same ticks: what
+    the solver costs, less the slow spells of the machine that hit one repeat. None if the
+    runs did not hold the same bounds on every tick (then they are not the same ticks)."""
+    active = runs[0].active_bounds[1:]
+    if any(not np.array_equal(rec.active_bounds[1:], active) for rec in runs):
+        return None
+    return split_stats(np.min([rec.tick_time[1:] for rec in runs], axis=0), active)
 
 
 def time_loop(task: TaskFile, robot: Robot, solver: str = "qp") -> dict[str, float]:
@@ -322,20 +348,28 @@ def bench(
             "floor": [],
             "loop": [],
         }
+        qp_runs: list[RunRecord] = []
         for r in range(repeats):
             say(f"{stack.name}: qp's whole loop ({r + 1}/{repeats})")
             runs["loop"].append(time_loop(task, robot))
             for solver in ("qp", "fsem", "placo"):
                 say(f"{stack.name}: {solver} ({r + 1}/{repeats})")
-                timed, problems = (
-                    time_placo(task, robot, 1)
-                    if solver == "placo"
-                    else time_wbqp(task, robot, solver, 1)
-                )
+                if solver == "placo":
+                    timed, problems = time_placo(task, robot, 1)
+                else:
+                    rec = run_timed(task, robot, solver)
+                    timed, problems = timed_figures(rec, solver)
+                    if solver == "qp":
+                        qp_runs.append(rec)
                 runs[solver].append(timed)
                 _note(out, stack.name, solver, problems)
             runs["floor"].append(time_floor(robot, robot.q_nominal, 2000 if not quick else 300))
         row = {solver: best(results) for solver, results in runs.items()}
+        steady = each_tick_best(qp_runs)
+        if steady is None:
+            _note(out, stack.name, "qp", ["the repeats held different bounds: no each_tick_best"])
+        else:
+            row["qp"]["each_tick_best"] = steady
         for backend in available_backends():
             say(f"{stack.name}: qp cascade on {backend}")
             row[f"qp-cascade[{backend}]"], problems = time_wbqp(

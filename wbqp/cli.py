@@ -507,7 +507,7 @@ def replay_command(run_file: Path, **view: Any) -> None:
 @click.option("--quick", is_flag=True, help="one repeat instead of three")
 def bench_command(json_path: Path | None, quick: bool) -> None:
     """Tick times of qp (each backend), fsem, placo and the kinematics floor, same stacks."""
-    from wbqp.bench import bench
+    from wbqp.bench import PARTS, bench
 
     check_outputs({"--json": json_path}, {})
     bar = _progress(True)
@@ -535,12 +535,15 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
                 f"{median / floor:.1f}",
             )
         out.print(table)
-        for part in ("bounds_free", "bounds_active", "all"):
-            figures = row["qp"][part]
+        parts = [(row["qp"][part], part.replace("_", "-")) for part in PARTS]
+        if "each_tick_best" in row["qp"]:
+            steady = row["qp"]["each_tick_best"]["all"]
+            parts.append((steady, "all, each tick's best of the repeats,"))
+        for figures, name in parts:
             if figures["ticks"]:
                 ratio = figures["tick_us_p99"] / figures["tick_us_median"]
                 out.print(
-                    f"  qp, {part.replace('_', '-')} ticks ({figures['ticks']}): median "
+                    f"  qp, {name} ticks ({figures['ticks']}): median "
                     f"{figures['tick_us_median']:.1f}, p95 {figures['tick_us_p95']:.1f}, "
                     f"p99 {figures['tick_us_p99']:.1f} ({ratio:.1f} x median), max "
                     f"{figures['tick_us_max']:.1f} us ({figures['tick_us_median'] / placo:.2f} "
