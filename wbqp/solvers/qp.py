@@ -269,4 +269,4 @@ class QpSolver:
 
 def unmet_tasks(residuals: FloatArray, roles: tuple[str, ...]) -> dict[str, float]:
     """Task label -> residual norm, for the task slots of `qp_resolution` over MET."""
-    return {slot_label(int(i), roles): float(residuals[i]) for i in np.flatnonzero(residuals > MET)}
+    return {slot_label(i, roles): r for i, r in enumerate(residuals.tolist()) if r > MET}
