@@ -42,10 +42,12 @@ least-norm level, A = I and b = 0, before the damped one; `QpSolver._cascade` so
 for it), or x = 0 for the first level. So the result does not depend on where the
 search starts, and a warm start changes only how many steps it takes. The warm start is
 the previous tick's trail, W at the end of each stage (a level, or its anchor): the search
-starts on the bounds the previous tick's solution held, and where a stage would first
-change W (a bound joins or leaves), it tries instead the W that stage ended with on the
-previous tick (`_jump`): the stage's optimum with those rates held, the levels above kept
-at what they achieve. Where that point is within the bounds (after at most JUMP_TRIES
+starts on the bounds the previous tick's solution held, and it tries the W a stage ended
+with on the previous tick (`_jump`: the stage's optimum with those rates held, the levels
+above kept at what they achieve) at the stage's start where its optimum is unique (an
+anchor, a damped level, the posture level), else where the stage would first change W (a
+bound joins or leaves; where a level has freedom left, the W it ends with depends on the
+path). Where that point is within the bounds (after at most JUMP_TRIES
 tries, each holding the rates the one before crossed), the search goes on from it; else
 from where it was. One jump replaces the bound-by-bound steps of a stage whose active set
 moved little since the previous tick (on acceleration windows, 17 factors a tick -> 3).
@@ -459,19 +461,25 @@ def _jump(
     anchor: np.ndarray,
     x: np.ndarray,
     side: np.ndarray,
+    decided: np.ndarray,
     lb: np.ndarray,
     ub: np.ndarray,
-    new: np.ndarray,
+    guess: np.ndarray,
 ) -> tuple[
     bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int
 ]:
-    """The stage's optimum with the rates `new` holds, the levels above kept at what they
-    achieve at x: x' on the held bounds, then Q[:, :c] y with L_P y = A_P (x - x') puts the
-    pivot rows above back, then step 1 in D. Where that point leaves some free rates'
-    bounds, they join `new` on them and it is tried again, up to JUMP_TRIES times. Returns
-    whether a point was found within the bounds with every row above back to JUMP_TOL, it,
-    its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows and rank there."""
-    new = new.copy()
+    """The stage's optimum with the rates `guess` holds (the decided rates and the fixed
+    ones as in `side`), the levels above kept at what they achieve at x: x' on the held
+    bounds, then Q[:, :c] y with L_P y = A_P (x - x') puts the pivot rows above back, then
+    step 1 in D. Where that point leaves some free rates' bounds, they join the held ones
+    and it is tried again, up to JUMP_TRIES times. Returns whether a point was found (not
+    where the guess is `side`) within the bounds with every row above back to JUMP_TOL,
+    it, its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows and rank
+    there."""
+    new = np.where(decided | (lb >= ub), side, guess)
+    if np.all(new == side):
+        none = np.zeros(0, dtype=np.int64)
+        return False, x, side, none, none, np.zeros((0, 0)), np.zeros((0, 0)), none, -1
     for _ in range(JUMP_TRIES):
         free, held, AF, L, rows, rank = _factor(A, new, spans)
         refused = (False, x, side, free, held, AF, L, rows, rank)
@@ -617,8 +625,15 @@ def _gram_search(
         else:
             lam2 = 0.0
         settled = False
-        guessing = len(warm) == stages  # the first change of W on this stage: try the previous
-        for _ in range(MAX_ITERATIONS):  # tick's W at its end instead (`_jump`)
+        guessing = len(warm) == stages  # try the previous tick's W at the stage's end instead
+        if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
+            guessing = False  # is unique (its W then is too, but for degeneracy), else at
+            jump = _jump(  # the stage's first change of W
+                A, b, spans, k, anchoring, lam2, target, anchor, x, side, decided, lb, ub, warm[row]
+            )
+            if jump[0]:
+                x, side, free, held, AF, L, rows, rank = jump[1:]
+        for _ in range(MAX_ITERATIONS):
             if rank < 0:
                 return x, side, UNSURE
             f = len(free)
@@ -673,14 +688,25 @@ def _gram_search(
                     break
             if guessing:
                 guessing = False
-                guess = np.where(decided | (lb >= ub), side, warm[row])
-                if np.any(guess != side):
-                    jump = _jump(
-                        A, b, spans, k, anchoring, lam2, target, anchor, x, side, lb, ub, guess
-                    )
-                    if jump[0]:
-                        x, side, free, held, AF, L, rows, rank = jump[1:]
-                        continue
+                jump = _jump(
+                    A,
+                    b,
+                    spans,
+                    k,
+                    anchoring,
+                    lam2,
+                    target,
+                    anchor,
+                    x,
+                    side,
+                    decided,
+                    lb,
+                    ub,
+                    warm[row],
+                )
+                if jump[0]:
+                    x, side, free, held, AF, L, rows, rank = jump[1:]
+                    continue
             free, held, AF, L, rows, rank = _factor(A, side, spans)
         if not settled:
             status = NOT_SETTLED
