@@ -47,10 +47,10 @@ with on the previous tick (`_jump`: the stage's optimum with those rates held, t
 above kept at what they achieve) at the stage's start where its optimum is unique (an
 anchor, a damped level, the posture level), else where the stage would first change W (a
 bound joins or leaves; where a level has freedom left, the W it ends with depends on the
-path). Where that point is within the bounds (after at most JUMP_TRIES
-tries, each holding the rates the one before crossed), the search goes on from it; else
-from where it was. One jump replaces the bound-by-bound steps of a stage whose active set
-moved little since the previous tick (on acceleration windows, 17 factors a tick -> 3).
+path). Where that point is within the bounds (after at most JUMP_TRIES tries, each
+holding the rates the one before crossed), the search goes on from it; else from where it
+was. One jump replaces the bound-by-bound steps of a stage whose active set moved little
+since the previous tick (on acceleration windows, 17 factors a tick -> 3).
 """
 
 from __future__ import annotations
@@ -627,8 +627,8 @@ def _gram_search(
         settled = False
         guessing = len(warm) == stages  # try the previous tick's W at the stage's end instead
         if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
-            guessing = False  # is unique (its W then is too, but for degeneracy), else at
-            jump = _jump(  # the stage's first change of W
+            guessing = False  # is unique (so is its W, but for degeneracy), else at the
+            jump = _jump(  # stage's first change of W
                 A, b, spans, k, anchoring, lam2, target, anchor, x, side, decided, lb, ub, warm[row]
             )
             if jump[0]:
