@@ -480,6 +480,8 @@ def _jump(
     if np.all(new == side):
         none = np.zeros(0, dtype=np.int64)
         return False, x, side, none, none, np.zeros((0, 0)), np.zeros((0, 0)), none, -1
+    s = spans[k, 0] if k < len(spans) else A.shape[0]  # the stage's rows above: [:s]
+    above = mv(A[:s], x)
     for _ in range(JUMP_TRIES):
         free, held, AF, L, rows, rank = _factor(A, new, spans)
         refused = (False, x, side, free, held, AF, L, rows, rank)
@@ -489,14 +491,13 @@ def _jump(
         for i in held:
             x_new[i] = lb[i] if new[i] < 0 else ub[i]
         stage = _stage(rows, spans, k, anchoring, A.shape[0])
-        s, c = stage[0], stage[2]
+        c = stage[2]
         x_new[free] += _along(AF, L, rows, _forward(L, rows, mv(A[rows[:c]], x - x_new)), 0)
         if c < len(free):
             p, ok = _direction(A, b, AF, L, rows, free, x_new, stage, lam2, target, anchor)
             if not ok:
                 return refused
             x_new[free] += p
-        above = mv(A[:s], x)
         if s and np.max(np.abs(mv(A[:s], x_new) - above)) > JUMP_TOL * (
             1.0 + np.max(np.abs(above))
         ):
