@@ -232,6 +232,39 @@ def test_an_interrupted_run_leaves_no_file(tmp_path: Path, signum: int) -> None:
     assert not npz.exists() and no_partial_files(tmp_path)
 
 
+IN_A_CALLBACK = """
+import os, signal, sys, time
+from wbqp.signals import Interrupted, install, raise_if_interrupted, restore
+
+class RaisesWhereNobodyCatches:
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.1)  # the handler runs here, inside __del__: an unraisable exception
+
+before = signal.getsignal(signal.SIGINT), sys.unraisablehook
+installed = install()
+try:
+    RaisesWhereNobodyCatches()
+    raise_if_interrupted()
+except Interrupted:
+    print("raised later")
+finally:
+    restore(installed)
+print("restored" if (signal.getsignal(signal.SIGINT), sys.unraisablehook) == before else "")
+"""
+
+
+def test_a_signal_in_a_callback_is_kept_quiet_and_raised_later() -> None:
+    """A signal whose raise Python can only print (as in numba's compiler's ctypes callback,
+    met by CI while the kernels compiled): nothing on stderr, and the run's next check raises.
+    In a process of its own: pytest replaces `sys.unraisablehook`."""
+    proc = subprocess.run(
+        [sys.executable, "-c", IN_A_CALLBACK], capture_output=True, text=True, check=False
+    )
+    assert (proc.returncode, proc.stderr) == (0, "")
+    assert proc.stdout.split() == ["raised", "later", "restored"]
+
+
 @pytest.fixture(scope="module")
 def good_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("run")

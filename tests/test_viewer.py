@@ -8,20 +8,25 @@ import functools
 import os
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.image
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from wbqp.cli import main
 from wbqp.record import Measures, footprint_corners, run_arrays
+from wbqp.robot import Robot
 from wbqp.run import run
 from wbqp.taskfile import load_task
 from wbqp.viz.viewer import Track, _close, open_viewer, play
 
 from .conftest import write_task
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Page
 
 CHROMIUM_FLAGS = [
     "--headless",
@@ -87,20 +92,53 @@ def robot_pixels(png: Path) -> tuple[float, float]:
     return float(body.sum() / mask.size), float((np.ptp(rows) + 1) / (np.ptp(columns) + 1))
 
 
+# Meshes under a meshcat node, and the robot's visual nodes (robot/visuals/<geometry>) that
+# hold at least one: the robot is whole on screen when all of them do.
+COUNT_MESHES = """(name) => { const root = viewer.scene_tree.children.meshcat;
+    if (!root || !root.children[name]) return 0; let n = 0;
+    root.children[name].object.traverse(o => { if (o.isMesh || o.isLine) n += 1; });
+    return n; }"""
+VISUALS_DRAWN = """() => { const root = viewer.scene_tree.children.meshcat;
+    const visuals = root && root.children.robot && root.children.robot.children.visuals;
+    if (!visuals) return 0; let n = 0;
+    for (const node of Object.values(visuals.children)) {
+        let meshes = 0; node.object.traverse(o => { if (o.isMesh) meshes += 1; });
+        if (meshes > 0) n += 1; }
+    return n; }"""
+
+
+def visual_geometries(robot: Robot) -> int:
+    """The robot's visual geometry objects, as pinocchio's meshcat visualizer loads them."""
+    _, _, visual = pin.buildModelsFromUrdf(
+        str(robot.urdf_path), robot.package_dirs, pin.JointModelFreeFlyer()
+    )
+    return int(visual.ngeoms)
+
+
+def screenshot_when_drawn(page: Page, url: str, robot: Robot, png: Path) -> None:
+    """Open `url`, wait until every visual geometry of `robot` holds its mesh and two more
+    frames are drawn, and take the screenshot (a fixed wait raced the mesh loading in CI)."""
+    page.goto(url)
+    page.wait_for_function(f"({VISUALS_DRAWN})() >= {visual_geometries(robot)}", timeout=120_000)
+    page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+    page.screenshot(path=str(png))
+
+
 def test_html_recording_shows_the_robot_in_headless_chromium(tmp_path: Path) -> None:
+    from playwright.sync_api import sync_playwright
+
     html, png = tmp_path / "run.html", tmp_path / "run.png"
     assert run_short(tmp_path, "--html", str(html)) == 0
     text = html.read_text()
     assert len(text) > 1_000_000 and "<script" in text  # meshes embedded: plays offline
-    args = [
-        chromium(),
-        *CHROMIUM_FLAGS,
-        f"--user-data-dir={tempfile.mkdtemp()}",
-        "--window-size=800,600",
-        f"--screenshot={png}",
-        html.as_uri(),
-    ]
-    subprocess.run(args, check=True, capture_output=True, timeout=120)
+    _, robot = load_task(write_task(tmp_path, SHORT))
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium(), args=CHROMIUM_FLAGS[1:])
+        page = browser.new_page(viewport={"width": 800, "height": 600})
+        page.route("http://**", lambda route: route.abort())  # offline: nothing fetched
+        page.route("https://**", lambda route: route.abort())
+        screenshot_when_drawn(page, html.as_uri(), robot, png)
+        browser.close()
     fraction, aspect = robot_pixels(png)
     assert fraction > 0.01, fraction  # the robot is drawn (an empty scene gives 0)
     assert aspect > 1.2, aspect  # and it stands: taller than wide
@@ -113,27 +151,19 @@ def test_live_server_holds_the_robot_and_the_markers(tmp_path: Path) -> None:
     rec = run(task, robot, "qp")
     m = Measures(rec)
     track = Track.from_arrays(robot, run_arrays(rec, m), footprint_corners(rec))
+    png = tmp_path / "live.png"
     vis = open_viewer()
     try:
         play(track, vis, speed=20.0)
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=chromium(), args=CHROMIUM_FLAGS[1:])
             page = browser.new_page(viewport={"width": 800, "height": 600})
-            page.goto(vis.url())
-            count_meshes = """(name) => { const root = viewer.scene_tree.children.meshcat;
-                if (!root || !root.children[name]) return 0; let n = 0;
-                root.children[name].object.traverse(o => { if (o.isMesh || o.isLine) n += 1; });
-                return n; }"""
-            page.wait_for_function(f"({count_meshes})('markers') >= 8", timeout=60_000)
-            robot_meshes = len(track.robot.full_model.names)  # at least one mesh per link
-            page.wait_for_function(f"({count_meshes})('robot') >= {robot_meshes}", timeout=120_000)
-            page.wait_for_timeout(1000)  # let the last transforms settle
-            meshes = page.evaluate(count_meshes, "robot")
+            screenshot_when_drawn(page, vis.url(), robot, png)
+            page.wait_for_function(f"({COUNT_MESHES})('markers') >= 8", timeout=60_000)
+            meshes = page.evaluate(COUNT_MESHES, "robot")
             markers = page.evaluate(
                 "() => Object.keys(viewer.scene_tree.children.meshcat.children.markers.children)"
             )
-            png = tmp_path / "live.png"
-            page.screenshot(path=str(png))
             browser.close()
     finally:
         _close(vis)

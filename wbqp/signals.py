@@ -4,7 +4,9 @@ clauses (temporary files removed, earlier files kept) and exits with 128 + the s
 from __future__ import annotations
 
 import signal
+import sys
 from collections.abc import Callable
+from dataclasses import dataclass
 from types import FrameType
 from typing import Any
 
@@ -53,12 +55,36 @@ def raise_if_interrupted() -> None:
         raise Interrupted(_pending[0])
 
 
-def install() -> dict[int, Callable[[int, FrameType | None], Any] | int | None]:
-    """Raise Interrupted on SIGINT and SIGTERM; returns the handlers to `restore`."""
+@dataclass(frozen=True)
+class Installed:
+    """What `install` replaced, for `restore`."""
+
+    handlers: dict[int, Callable[[int, FrameType | None], Any] | int | None]
+    unraisablehook: Callable[[Any], object]
+
+
+def _unraisable(previous: Callable[[Any], object]) -> Callable[[Any], object]:
+    """`sys.unraisablehook` that stays silent on an Interrupted raised where Python can only
+    print it (a ctypes callback, a `__del__`): `_pending` holds it for `raise_if_interrupted`.
+    Anything else goes to `previous`."""
+
+    def hook(unraisable: Any) -> object:
+        if isinstance(unraisable.exc_value, Interrupted):
+            return None
+        return previous(unraisable)
+
+    return hook
+
+
+def install() -> Installed:
+    """Raise Interrupted on SIGINT and SIGTERM; returns what to `restore`."""
     _pending.clear()
-    return {sig: signal.signal(sig, _raise) for sig in SIGNALS}
+    previous = sys.unraisablehook
+    sys.unraisablehook = _unraisable(previous)
+    return Installed({sig: signal.signal(sig, _raise) for sig in SIGNALS}, previous)
 
 
-def restore(handlers: dict[int, Any]) -> None:
-    for sig, handler in handlers.items():
+def restore(installed: Installed) -> None:
+    for sig, handler in installed.handlers.items():
         signal.signal(sig, handler)
+    sys.unraisablehook = installed.unraisablehook
