@@ -232,6 +232,36 @@ def test_an_interrupted_run_leaves_no_file(tmp_path: Path, signum: int) -> None:
     assert not npz.exists() and no_partial_files(tmp_path)
 
 
+def test_a_full_disk_under_the_kernel_cache_says_where(tmp_path: Path) -> None:
+    """The first run compiles the kernels into numba's cache: a full disk there (a file-size
+    limit, as above, on a cache of its own) is one line naming the folder, not an internal
+    error; numba writes through a temporary file, so no cache file is left half written."""
+    task, npz = write_task(tmp_path, SHORT), tmp_path / "r.npz"
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
+
+    def small_files() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000))
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "wbqp", "run", str(task), "--out", str(npz), "--quiet"],
+        capture_output=True,
+        text=True,
+        env=env,
+        preexec_fn=small_files,
+        check=False,
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.startswith(
+        f"wbqp: could not write the compiled kernels' cache under {tmp_path / 'cache' / 'wbqp'}"
+    )
+    assert len(proc.stderr.strip().splitlines()) == 1 and "NUMBA_CACHE_DIR" in proc.stderr
+    assert not npz.exists() and no_partial_files(tmp_path)
+    cached = [p for p in (tmp_path / "cache").rglob("*") if p.is_file()]
+    assert cached and not [p for p in cached if ".tmp." in p.name]
+
+
 IN_A_CALLBACK = """
 import os, signal, sys, time
 from wbqp.signals import Interrupted, install, raise_if_interrupted, restore

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import click
+import numba
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
@@ -616,6 +617,17 @@ def sweep_command(
         )
 
 
+def _in_numba_cache(exc: BaseException) -> bool:
+    """Whether `exc` was raised while numba saved a compiled kernel to its cache (a full
+    disk during the first run's compilation)."""
+    tb = exc.__traceback__
+    while tb is not None:
+        if Path(tb.tb_frame.f_code.co_filename).match("numba/core/caching.py"):
+            return True
+        tb = tb.tb_next
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code (docs/run-output.md): 0 done,
     1 a run that stopped early or an internal error, 2 bad input, 130/143 interrupted."""
@@ -645,6 +657,15 @@ def main(argv: list[str] | None = None) -> int:
         if signalled is not None:
             print(signalled.message, file=sys.stderr)
             return signalled.exit_code
+        if isinstance(exc, OSError) and _in_numba_cache(exc):
+            cache = numba.config.CACHE_DIR  # type: ignore[attr-defined]
+            print(
+                f"wbqp: could not write the compiled kernels' cache under {cache} "
+                f"({exc.strerror or exc}): free space there, or set NUMBA_CACHE_DIR to a "
+                "writable folder with space",
+                file=sys.stderr,
+            )
+            return 1
         if os.environ.get("WBQP_DEBUG"):
             raise
         first = str(exc).splitlines()[0][:200] if str(exc) else ""
