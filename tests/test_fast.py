@@ -6,7 +6,14 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.command import build_command
-from wbqp.kernels.linalg import SIGMA_SAFE, cholesky_into, cholesky_solve, well_conditioned
+from wbqp.kernels.linalg import (
+    SIGMA2,
+    SIGMA_SAFE,
+    cholesky_into,
+    cholesky_solve,
+    smallest_eigenvalue,
+    well_conditioned,
+)
 from wbqp.kernels.so3 import log3, log3_error
 from wbqp.kinematics import Kinematics
 from wbqp.limits import JointLimits
@@ -39,6 +46,30 @@ def test_cholesky_solve_and_the_conditioning_test() -> None:
             _, safe = well_conditioned(J @ J.T)
             assert safe == (s_min >= SIGMA_SAFE)
     assert not cholesky_into(np.diag([1.0, -1.0]), 0.0, np.zeros((2, 2)))
+
+
+def test_smallest_eigenvalue_is_lapacks() -> None:
+    """Against numpy's eigvalsh, clipped to [0, upper]: spectra over 30 decades, clusters
+    of up to n equal or nearly equal eigenvalues at the bottom (where the step converges
+    linearly and the kernel bisects), exactly singular ones, 1 x 1 to 13 x 13."""
+    rng = np.random.default_rng(3)
+    for case in range(4000):
+        n = int(rng.integers(1, 14))
+        Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+        lam = np.exp(rng.uniform(-30.0, 1.0, n))
+        m = int(rng.integers(1, n + 1))
+        lam[:m] = lam[0] * (1.0 + (case % 2) * rng.uniform(0.0, 1e-6, m))
+        if case % 5 == 0:
+            lam[:m] = 0.0
+        G = (Q * lam) @ Q.T
+        G = 0.5 * (G + G.T)
+        upper = SIGMA2 if case % 3 else 10.0
+        expected = min(max(np.linalg.eigvalsh(G)[0], 0.0), upper)
+        got = smallest_eigenvalue(G, upper)
+        assert abs(got - expected) <= 1e-14 * max(lam.max(), upper), (case, got, expected)
+    assert smallest_eigenvalue(np.diag([3.0, 1e-7, 2.0]), SIGMA2) == 1e-7
+    assert smallest_eigenvalue(np.zeros((3, 3)), SIGMA2) == 0.0
+    assert smallest_eigenvalue(np.eye(2), SIGMA2) == SIGMA2
 
 
 def test_log3_matches_pinocchio_at_all_angles() -> None:

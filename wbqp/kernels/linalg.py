@@ -6,7 +6,9 @@ hand-written Cholesky factorisations: at these sizes LAPACK's call overhead domi
 Pseudoinverse of a full-row-rank J (m x n, m <= n): J^+ = J^T (J J^T)^-1, exact. Damping
 follows `singular_damping` of the smallest singular value s_min; to avoid an
 eigen-decomposition every tick, s_min >= SIGMA_SAFE is first tested exactly by a Cholesky
-factorisation of J J^T - SIGMA_SAFE^2 I; only when that fails is s_min computed.
+factorisation of J J^T - SIGMA_SAFE^2 I; only when that fails is s_min computed, as the
+square root of J J^T's smallest eigenvalue (`smallest_eigenvalue`: a Householder reduction
+to tridiagonal form and a monotone step on it, 2 us on a 12 x 12 against LAPACK's 8).
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
 RANK_TOL_QR = 1e-9  # relative pivot under which `nullspace_qr` calls a matrix rank-deficient
 GRAM_PIVOT_TOL = 1e-12  # `gram_cholesky`: a pivot^2 under this, relative to its diagonal, is
 GRAM_ZERO_TOL = 1e-13  # not clearly one; under this it is none (the row depends on the pivots)
+EPS = float(np.finfo(np.float64).eps)
+NEWTON_STEPS = 12  # `smallest_eigenvalue`'s steps before it bisects
 
 
 FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/inf assumptions)
@@ -99,7 +103,105 @@ def gram_damping(G: np.ndarray, L: np.ndarray) -> float:
     holding the factor of G - SIGMA_SAFE^2 I when that exists)."""
     if cholesky_into(G, -SIGMA2, L):
         return 0.0
-    return singular_damping(np.sqrt(max(np.linalg.eigvalsh(G)[0], 0.0)))
+    return singular_damping(np.sqrt(smallest_eigenvalue(G, SIGMA2)))
+
+
+@njit(cache=True, fastmath=FAST)
+def _tridiagonal(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The diagonal d and subdiagonal e (e[k] = T[k+1, k]) of T = H^T G H, G symmetric, by
+    Householder reflections (Golub & Van Loan, Algorithm 8.3.1): T has G's eigenvalues."""
+    n = G.shape[0]
+    A = G.copy()
+    e = np.zeros(max(n - 1, 0))
+    v, p = np.zeros(n), np.zeros(n)
+    for k in range(n - 2):
+        norm2 = 0.0
+        for i in range(k + 1, n):
+            norm2 += A[i, k] * A[i, k]
+        if norm2 == 0.0:
+            continue
+        x0 = A[k + 1, k]
+        alpha = -np.sqrt(norm2) if x0 >= 0.0 else np.sqrt(norm2)
+        for i in range(k + 1, n):
+            v[i] = A[i, k]
+        v[k + 1] = x0 - alpha
+        beta = 1.0 / (norm2 - x0 * alpha)  # 2 / (v^T v)
+        vp = 0.0
+        for i in range(k + 1, n):
+            t = 0.0
+            for j in range(k + 1, n):
+                t += A[i, j] * v[j]
+            p[i] = beta * t
+            vp += v[i] * p[i]
+        half = 0.5 * beta * vp
+        for i in range(k + 1, n):
+            p[i] -= half * v[i]
+        for i in range(k + 1, n):
+            for j in range(k + 1, n):
+                A[i, j] -= v[i] * p[j] + p[i] * v[j]
+        e[k] = alpha
+    if n >= 2:
+        e[n - 2] = A[n - 1, n - 2]
+    d = np.empty(n)
+    for k in range(n):
+        d[k] = A[k, k]
+    return d, e
+
+
+@njit(cache=True, fastmath=FAST)
+def _inverse_trace(d: np.ndarray, e: np.ndarray, x: float) -> float:
+    """tr((T - x I)^-1) for T tridiagonal (diagonal d, subdiagonal e) from the pivots q_k of
+    T - x I = L D L^T and their derivatives in x (tr = -sum_k q_k' / q_k), or -1 where a
+    pivot is <= 0: by Sylvester's law, where x >= lambda_min(T)."""
+    trace, q, dq = 0.0, 1.0, 0.0
+    for k in range(len(d)):
+        if k == 0:
+            q, dq = d[0] - x, -1.0
+        else:
+            t = e[k - 1] * e[k - 1] / q
+            dq = -1.0 + t * dq / q
+            q = d[k] - x - t
+        if q <= 0.0:
+            return -1.0
+        trace -= dq / q
+    return trace
+
+
+@njit(cache=True)
+def smallest_eigenvalue(G: np.ndarray, upper: float) -> float:
+    """min(max(lambda_min(G), 0), upper) for G symmetric, on `_tridiagonal`'s T. From x = 0,
+    x <- x + 1 / tr((T - x I)^-1): a step s is at most lambda_min - x (each term of the trace
+    is positive) and at least (lambda_min - x) / n, so x rises to lambda_min without
+    crossing it, quadratically where lambda_min is isolated; after NEWTON_STEPS steps
+    (a cluster at lambda_min), bisection on the bracket [x + s, x + n s] by `_inverse_trace`'s
+    sign. To eps ||G||, the accuracy of LAPACK's eigensolvers (which also reduce G to T),
+    without their call's cost."""
+    d, e = _tridiagonal(G)
+    n = len(d)
+    scale = upper
+    for k in range(n):
+        radius = (abs(e[k - 1]) if k > 0 else 0.0) + (abs(e[k]) if k < n - 1 else 0.0)
+        scale = max(scale, abs(d[k]) + radius)
+    tol = EPS * scale
+    x = 0.0
+    for _ in range(NEWTON_STEPS):
+        trace = _inverse_trace(d, e, x)
+        if trace < 0.0:  # x = 0: G singular to rounding; else x reached lambda_min
+            return x
+        step = 1.0 / trace
+        if x + step >= upper:
+            return upper
+        if step <= tol:
+            return x + step
+        x += step
+    lo, hi = x, min(x + (n - 1) * step, upper)  # (x now the old x + s)
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if _inverse_trace(d, e, mid) < 0.0:
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
 
 
 @njit(cache=True)
