@@ -12,8 +12,11 @@ from wbqp.kernels.linalg import gram_cholesky
 from wbqp.solvers.active_set import (
     SETTLED,
     UNSURE,
+    _factor,
     _gram_search,
+    _jump,
     _spans,
+    _stage,
     bounded_hierarchy,
     stages,
 )
@@ -190,6 +193,42 @@ def test_gram_cholesky_is_the_lq_factor(seed: int) -> None:
     u -= others.T @ np.linalg.lstsq(others.T, u, rcond=None)[0]
     J[2] += np.sqrt(3e-13) * np.linalg.norm(J[2]) * u / np.linalg.norm(u)  # off by 3e-13
     assert gram_cholesky(J @ J.T, 8, spans)[2] == -1
+
+
+def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:
+    """`_jump`'s shortcut: a guess that leaves fewer free rates than the rows above have
+    pivots (some held rates freed, or none) is refused without a factor; with the factor
+    (c = 0: no shortcut) the same guess is refused too, its rows above not coming back.
+    Any other guess is tried as without the shortcut."""
+    rng = np.random.default_rng(7)
+    shortcut = tried = 0
+    for _ in range(300):
+        A, b, ends, xp, lb, ub = random_problem(rng)
+        n, spans = A.shape[1], _spans(ends)
+        side = np.zeros(n, dtype=np.int64)
+        side[rng.random(n) < 0.2] = -1
+        x = rng.uniform(lb, ub)
+        x[side < 0] = lb[side < 0]
+        free, _, _, _, rows, rank = _factor(A, side, spans)
+        if rank < 0:
+            continue
+        k = len(spans)  # the posture level: every row above
+        c = _stage(rows, spans, k, False, A.shape[0])[2]
+        guess = side.copy()
+        guess[rng.permutation(free)[: int(rng.integers(1, len(free) // 2 + 2))]] = 1
+        held = np.flatnonzero(side)
+        if len(held) and rng.random() < 0.5:
+            guess[rng.choice(held)] = 0  # one freed
+        args = (A, b, spans, k, False, 0.0, xp, np.zeros(n), x, side, lb >= ub, lb, ub, guess)
+        quick, factored = _jump(*args, c), _jump(*args, 0)
+        if np.sum(guess == 0) < c:
+            assert not quick[0] and quick[-1] == -1  # no factor made
+            assert not factored[0] and factored[-1] >= 0
+            shortcut += 1
+        else:
+            assert quick[0] == factored[0] and np.array_equal(quick[1], factored[1])
+            tried += 1
+    assert shortcut > 50 and tried > 50
 
 
 def test_the_two_searches_agree() -> None:

@@ -465,6 +465,7 @@ def _jump(
     lb: np.ndarray,
     ub: np.ndarray,
     guess: np.ndarray,
+    c: int,
 ) -> tuple[
     bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int
 ]:
@@ -475,14 +476,20 @@ def _jump(
     and it is tried again, up to JUMP_TRIES times. Returns whether a point was found (not
     where the guess is `side`) within the bounds with every row above back to JUMP_TOL,
     it, its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows and rank
-    there."""
+    there. c is at most the rank of the rows above on x's free rates F: a try that leaves
+    fewer than c free is refused before its factor (the rows above have a direction on F
+    that the try's free rates lack and the rates it moves onto a bound span, F being within
+    the two: but where those moves happen to cancel along it, the rows cannot come back)."""
+    none = np.zeros(0, dtype=np.int64)
+    unfactored = (False, x, side, none, none, np.zeros((0, 0)), np.zeros((0, 0)), none, -1)
     new = np.where(decided | (lb >= ub), side, guess)
     if np.all(new == side):
-        none = np.zeros(0, dtype=np.int64)
-        return False, x, side, none, none, np.zeros((0, 0)), np.zeros((0, 0)), none, -1
+        return unfactored
     s = spans[k, 0] if k < len(spans) else A.shape[0]  # the stage's rows above: [:s]
     above = mv(A[:s], x)
     for _ in range(JUMP_TRIES):
+        if np.sum(new == 0) < c:
+            return unfactored
         free, held, AF, L, rows, rank = _factor(A, new, spans)
         refused = (False, x, side, free, held, AF, L, rows, rank)
         if rank < 0:
@@ -629,8 +636,23 @@ def _gram_search(
         guessing = len(warm) == stages  # try the previous tick's W at the stage's end instead
         if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
             guessing = False  # is unique (so is its W, but for degeneracy), else at the
-            jump = _jump(  # stage's first change of W
-                A, b, spans, k, anchoring, lam2, target, anchor, x, side, decided, lb, ub, warm[row]
+            c = _stage(rows, spans, k, anchoring, m)[2] if rank >= 0 else 0  # stage's first
+            jump = _jump(  # change of W
+                A,
+                b,
+                spans,
+                k,
+                anchoring,
+                lam2,
+                target,
+                anchor,
+                x,
+                side,
+                decided,
+                lb,
+                ub,
+                warm[row],
+                c,
             )
             if jump[0]:
                 x, side, free, held, AF, L, rows, rank = jump[1:]
@@ -704,6 +726,7 @@ def _gram_search(
                     lb,
                     ub,
                     warm[row],
+                    c - 1 if block >= 0 else c,  # (a rate joined W: the rank fell by one at most)
                 )
                 if jump[0]:
                     x, side, free, held, AF, L, rows, rank = jump[1:]
