@@ -567,11 +567,13 @@ def _held_multipliers(
                 g[i] -= A[rows[j], i] * nu[j]
         return side[held] * g[held], tol
     Y = np.empty((s, len(held)))  # L0_P^-1 A[:s, W]: P_WW = I - Y^T Y
-    for i in range(s):
-        Y[i] = A[rows0[i], held]
-        for j in range(i):
-            Y[i] -= L0[rows0[i], j] * Y[j]
-        Y[i] /= L0[rows0[i], i]
+    for i in range(s):  # (by entries: row operations in this loop allocate, 18 us on 24 x 5)
+        ri = rows0[i]
+        for h in range(len(held)):
+            t = A[ri, held[h]]
+            for j in range(i):
+                t -= L0[ri, j] * Y[j, h]
+            Y[i, h] = t / L0[ri, i]
     Yt = np.ascontiguousarray(Y.T)
     P = np.eye(len(held)) - gram(Yt)
     Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal equations;
