@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -193,22 +194,27 @@ def test_write_atomic_leaves_the_old_file_on_any_failure(tmp_path: Path) -> None
         assert path.read_bytes() == b"the good run" and no_partial_files(tmp_path)
 
 
+def files_under(limit: int) -> Callable[[], None]:
+    """A subprocess's preexec_fn standing in for a full disk: no file of its over `limit`
+    bytes (a write past it fails with EFBIG instead of raising SIGXFSZ)."""
+
+    def preexec() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+    return preexec
+
+
 def test_a_full_disk_keeps_the_earlier_file(tmp_path: Path) -> None:
     """A file-size limit stands in for a full disk: the write fails with EFBIG."""
     task, npz = write_task(tmp_path, SHORT), tmp_path / "r.npz"
     assert main(["run", str(task), "--out", str(npz), "--quiet"]) == 0
     good = npz.read_bytes()
-    limit = len(good) // 2
-
-    def small_files() -> None:
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-
     proc = subprocess.run(
         [sys.executable, "-m", "wbqp", "run", str(task), "--out", str(npz), "--quiet"],
         capture_output=True,
         text=True,
-        preexec_fn=small_files,
+        preexec_fn=files_under(len(good) // 2),
         check=False,
     )
     assert proc.returncode == 1 and proc.stderr.startswith(f"wbqp: could not write {npz}")
@@ -239,17 +245,12 @@ def test_a_full_disk_under_the_kernel_cache_says_where(tmp_path: Path) -> None:
     task, npz = write_task(tmp_path, SHORT), tmp_path / "r.npz"
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
-
-    def small_files() -> None:
-        resource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000))
-        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-
     proc = subprocess.run(
         [sys.executable, "-m", "wbqp", "run", str(task), "--out", str(npz), "--quiet"],
         capture_output=True,
         text=True,
         env=env,
-        preexec_fn=small_files,
+        preexec_fn=files_under(2000),
         check=False,
     )
     assert proc.returncode == 1, proc.stderr

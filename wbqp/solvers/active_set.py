@@ -639,22 +639,9 @@ def _gram_search(
         if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
             guessing = False  # is unique (so is its W, but for degeneracy), else at the
             c = _stage(rows, spans, k, anchoring, m)[2] if rank >= 0 else 0  # stage's first
-            jump = _jump(  # change of W
-                A,
-                b,
-                spans,
-                k,
-                anchoring,
-                lam2,
-                target,
-                anchor,
-                x,
-                side,
-                decided,
-                lb,
-                ub,
-                warm[row],
-                c,
+            guess = warm[row]  # change of W
+            jump = _jump(
+                A, b, spans, k, anchoring, lam2, target, anchor, x, side, decided, lb, ub, guess, c
             )
             if jump[0]:
                 x, side, free, held, AF, L, rows, rank = jump[1:]
