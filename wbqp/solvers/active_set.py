@@ -476,10 +476,10 @@ def _jump(
     and it is tried again, up to JUMP_TRIES times. Returns whether a point was found (not
     where the guess is `side`) within the bounds with every row above back to JUMP_TOL,
     it, its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows and rank
-    there. c is at most the rank of the rows above on x's free rates F: a try that leaves
-    fewer than c free is refused before its factor (the rows above have a direction on F
-    that the try's free rates lack and the rates it moves onto a bound span, F being within
-    the two: but where those moves happen to cancel along it, the rows cannot come back)."""
+    there. c is at most the rank of the rows above on x's free rates F. A try that leaves
+    fewer than c rates free is refused before its factor: F lies within its free rates and
+    the rates it moves onto a bound, so those moves span a direction of the rows above that
+    its free rates cannot, and the rows cannot come back unless the moves cancel along it."""
     none = np.zeros(0, dtype=np.int64)
     unfactored = (False, x, side, none, none, np.zeros((0, 0)), np.zeros((0, 0)), none, -1)
     new = np.where(decided | (lb >= ub), side, guess)
