@@ -566,15 +566,9 @@ def _held_multipliers(
             for j in range(s):
                 g[i] -= A[rows[j], i] * nu[j]
         return side[held] * g[held], tol
-    Y = np.empty((s, len(held)))  # L0_P^-1 A[:s, W]: P_WW = I - Y^T Y
-    for i in range(s):  # (by entries: row operations in this loop allocate, 18 us on 24 x 5)
-        ri = rows0[i]
-        for h in range(len(held)):
-            t = A[ri, held[h]]
-            for j in range(i):
-                t -= L0[ri, j] * Y[j, h]
-            Y[i, h] = t / L0[ri, i]
-    Yt = np.ascontiguousarray(Y.T)
+    Yt = np.empty((len(held), s))  # (L0_P^-1 A[:s, W])^T, a column at a time: P_WW = I - Y^T Y
+    for h in range(len(held)):
+        Yt[h] = _forward(L0, rows0, A[rows0[:s], held[h]])
     P = np.eye(len(held)) - gram(Yt)
     Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal equations;
     F, ok = _cholesky(P, 0.0)  # else their least-norm solution)
@@ -639,7 +633,7 @@ def _gram_search(
         if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
             guessing = False  # is unique (so is its W, but for degeneracy), else at the
             c = _stage(rows, spans, k, anchoring, m)[2] if rank >= 0 else 0  # stage's first
-            guess = warm[row]  # change of W
+            guess = warm[row]  # change of W; c: the pivots above, for `_jump`'s shortcut
             jump = _jump(
                 A, b, spans, k, anchoring, lam2, target, anchor, x, side, decided, lb, ub, guess, c
             )
