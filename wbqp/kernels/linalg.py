@@ -214,7 +214,8 @@ def damped_factor_into(G: np.ndarray, L: np.ndarray) -> float:
 
 
 # Products written out: numba's `@` calls BLAS, whose overhead is several times the
-# arithmetic of the small products here; above SMALL multiply-adds BLAS is used.
+# arithmetic of the small products here; above SMALL multiply-adds (`mm`; GRAM_BLAS for
+# `gram`) BLAS is used.
 SMALL = 4096
 
 
@@ -247,20 +248,39 @@ def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return y
 
 
+GRAM_BLAS = 300_000  # `gram`'s multiply-adds above which BLAS is faster (measured: 64 x 70)
+
+
 @njit(cache=True, fastmath=FAST)
 def gram(J: np.ndarray) -> np.ndarray:
-    """J @ J.T."""
+    """J @ J.T: its lower triangle four entries of a row at a time (each of J[i]'s entries
+    loaded once for four products), mirrored; by BLAS above GRAM_BLAS multiply-adds."""
     m, k = J.shape
-    if m * m * k > SMALL:
+    if m * m * k > GRAM_BLAS:
         Jc = np.ascontiguousarray(J)
         return Jc @ Jc.T
     G = np.empty((m, m))
     for i in range(m):
-        for j in range(i + 1):
+        j = 0
+        while j + 4 <= i + 1:
+            t0 = t1 = t2 = t3 = 0.0
+            for h in range(k):
+                a = J[i, h]
+                t0 += a * J[j, h]
+                t1 += a * J[j + 1, h]
+                t2 += a * J[j + 2, h]
+                t3 += a * J[j + 3, h]
+            G[i, j] = G[j, i] = t0
+            G[i, j + 1] = G[j + 1, i] = t1
+            G[i, j + 2] = G[j + 2, i] = t2
+            G[i, j + 3] = G[j + 3, i] = t3
+            j += 4
+        while j <= i:
             t = 0.0
             for h in range(k):
                 t += J[i, h] * J[j, h]
             G[i, j] = G[j, i] = t
+            j += 1
     return G
 
 

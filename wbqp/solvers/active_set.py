@@ -62,6 +62,7 @@ from wbqp.kernels.linalg import (
     SIGMA2,
     cholesky_into,
     cholesky_solve,
+    columns,
     gram,
     gram_cholesky,
     gram_damping,
@@ -392,10 +393,18 @@ def _factor(
     """The free rates F and the held ones, A_F = A[:, F] and `gram_cholesky` of
     A_F A_F^T by levels: (L, pivot rows, rank). (The Gram matrix is formed anew: updated
     by the held rates' columns instead, its rounding blurs which rows depend on others.)"""
-    free = np.flatnonzero(side == 0)
-    AF = np.ascontiguousarray(A[:, free])
-    L, rows, rank = gram_cholesky(gram(AF), len(free), spans)
-    return free, np.flatnonzero(side != 0), AF, L, rows, rank
+    n = len(side)
+    f = np.sum(side == 0)
+    free, held = np.empty(f, dtype=np.int64), np.empty(n - f, dtype=np.int64)
+    a = h = 0
+    for i in range(n):
+        if side[i] == 0:
+            free[a], a = i, a + 1
+        else:
+            held[h], h = i, h + 1
+    AF = columns(A, free, f)
+    L, rows, rank = gram_cholesky(gram(AF), f, spans)
+    return free, held, AF, L, rows, rank
 
 
 @njit(cache=True)
