@@ -262,6 +262,26 @@ def test_the_two_searches_agree() -> None:
     assert decided > 250 and damped > 100
 
 
+def test_an_anchor_not_solved_leaves_a_guess_with_no_rate_held() -> None:
+    """Where no level is damped no anchor is solved, and the trail's anchor rows hold no
+    rate (the next tick's guess: the least-norm point is seldom on a bound), while the
+    levels' rows hold the bounds their stages ended on."""
+    rng = np.random.default_rng(5)
+    seen = 0
+    for _ in range(300):
+        A, b, ends, xp, lb, ub = random_problem(rng)
+        spans = _spans(ends)
+        trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
+        _, _, status = _gram_search(A, b, spans, xp, lb, ub, COLD, trail)
+        levels, anchors = trail[1 : 2 * len(spans) : 2], trail[0 : 2 * len(spans) : 2]
+        damping = lexicographic_lstsq(Reference().levels(A, b, ends, xp), len(xp))[1]
+        if status != SETTLED or any(damping) or not np.any(levels[:-1]):
+            continue
+        assert not np.any(anchors)
+        seen += 1
+    assert seen > 20
+
+
 def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum() -> None:
     """A first level with freedom left, then a damped one (two rows nearly parallel), with
     bounds that bind: both searches equal the cascade on proxsuite, which finds the anchor

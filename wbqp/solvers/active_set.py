@@ -50,7 +50,10 @@ bound joins or leaves; where a level has freedom left, the W it ends with depend
 path). Where that point is within the bounds (after at most JUMP_TRIES tries, each
 holding the rates the one before crossed), the search goes on from it; else from where it
 was. One jump replaces the bound-by-bound steps of a stage whose active set moved little
-since the previous tick (on acceleration windows, 17 factors a tick -> 3).
+since the previous tick (on acceleration windows, 17 factors a tick -> 3). An anchor the
+previous tick did not need (its level was not damped) is guessed with no rate held: the
+least-norm point is seldom on a bound (on the hands out of reach, 420 -> 413 factors
+over its 240 ticks; 10 -> 6 on the tick where the damping starts).
 """
 
 from __future__ import annotations
@@ -627,8 +630,10 @@ def _gram_search(
         anchoring = item % 2 == 0
         row = item if k < nlev else stages - 2 + item % 2  # its row of the trail
         if lam2 < 0.0 or (anchoring and not (k < nlev and lam2 > 0.0 and previous == 0.0)):
-            trail[row] = side
-            continue  # (a level with no freedom left without bounds is not solved)
+            trail[row] = side  # (a level with no freedom left is not solved; an anchor
+            if anchoring:  # not solved: the next tick's guess, no rate held)
+                trail[row] = 0
+            continue
         norm = anchoring or k == nlev  # min ||x - target||^2: A = I, undamped
         target = zero if anchoring else x_posture
         s = spans[k, 0] if k < nlev else m  # the level's first row
