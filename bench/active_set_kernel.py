@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import sys
 import time
 from pathlib import Path
 from types import ModuleType
@@ -36,7 +37,8 @@ def load(checkout: Path) -> ModuleType:
     if spec is None or spec.loader is None:
         raise SystemExit(f"no active set at {path}")
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    sys.modules[spec.name] = module  # (else numba's cache of it names a module '<dynamic>',
+    spec.loader.exec_module(module)  # which a second run cannot load)
     return module
 
 

@@ -335,6 +335,15 @@ def _safe(L: np.ndarray, rows: np.ndarray, spans: np.ndarray) -> bool:
 
 
 @njit(cache=True)
+def _conditioned(G: np.ndarray, n: int) -> bool:
+    """Whether the m rows (on n columns) of Gram matrix G have full row rank with no singular
+    value under SIGMA_SAFE (m <= n and G - SIGMA_SAFE^2 I positive definite). Then no level
+    of them is damped: a level's singular values in what the levels above leave free are no
+    smaller than the stack's (as in `wbqp.solvers.hierarchy.qp_equality_solution`)."""
+    return G.shape[0] <= n and cholesky_into(G, -SIGMA2, np.zeros(G.shape))
+
+
+@njit(cache=True)
 def _back_substitute(L: np.ndarray, rows: np.ndarray, c: np.ndarray) -> np.ndarray:
     """nu with L_P^T nu = c, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(c)."""
     t = len(c)
@@ -608,12 +617,16 @@ def _gram_search(
     x, side = _start(lb, ub, warm[-1] if len(warm) == stages else np.zeros(0, dtype=np.int64))
     free, held, AF, L, rows, rank = _factor(A, side, spans)
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
-    if len(free) < n and rank >= 0 and _safe(L, rows, spans):
-        damping = np.zeros(nlev + 1)
+    safe = len(free) < n and rank >= 0 and _safe(L, rows, spans)
+    G0 = gram(A) if len(free) < n and not safe else np.zeros((0, 0))  # all the columns' Gram
+    if safe or (len(free) < n and _conditioned(G0, n)):  # no level damped; the posture
+        damping = np.zeros(nlev + 1)  # level has no freedom left where the stack (then of
+        if m == n:  # rank n) has n rows
+            damping[-1] = -1.0
         rank0 = -1
     else:  # the dampings are those without bounds
         if len(free) < n:
-            L0, rows0, rank0 = gram_cholesky(gram(A), n, spans)
+            L0, rows0, rank0 = gram_cholesky(G0, n, spans)
         if rank0 < 0:
             return x, side, UNSURE
         damping, regular = _damping_of(L0, rows0, spans, n)
@@ -686,7 +699,9 @@ def _gram_search(
                     break
                 unique = c == s  # every row above has a pivot: nu from the triangle
                 if not unique and rank0 < 0:  # else part 2's multipliers, from all columns
-                    L0, rows0, rank0 = gram_cholesky(gram(A), n, spans)
+                    if safe:
+                        G0 = gram(A)
+                    L0, rows0, rank0 = gram_cholesky(G0, n, spans)
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE
                 mu, tol = _held_multipliers(
