@@ -323,6 +323,8 @@ def _safe(L: np.ndarray, rows: np.ndarray, spans: np.ndarray) -> bool:
     for each row) with no singular value under SIGMA_SAFE. Then no level of A (all columns)
     is damped: its singular values are no smaller (a level's directions on the columns F
     are some of those on all)."""
+    if len(spans) and len(rows) < spans[-1, 1]:  # fewer pivots than rows
+        return False
     first, count = _pivots(rows, spans)
     for k in range(len(spans)):
         s, e = spans[k, 0], spans[k, 1]
@@ -399,12 +401,8 @@ def _off(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int)
 
 
 @njit(cache=True)
-def _factor(
-    A: np.ndarray, side: np.ndarray, spans: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """The free rates F and the held ones, A_F = A[:, F] and `gram_cholesky` of
-    A_F A_F^T by levels: (L, pivot rows, rank). (The Gram matrix is formed anew: updated
-    by the held rates' columns instead, its rounding blurs which rows depend on others.)"""
+def _split(A: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The free rates F, the held ones, and A_F = A[:, F]."""
     n = len(side)
     f = np.sum(side == 0)
     free, held = np.empty(f, dtype=np.int64), np.empty(n - f, dtype=np.int64)
@@ -414,9 +412,36 @@ def _factor(
             free[a], a = i, a + 1
         else:
             held[h], h = i, h + 1
-    AF = columns(A, free, f)
-    L, rows, rank = gram_cholesky(gram(AF), f, spans)
+    return free, held, columns(A, free, f)
+
+
+@njit(cache=True)
+def _factor(
+    A: np.ndarray, side: np.ndarray, spans: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """`_split`'s free rates F, held ones and A_F, and `gram_cholesky` of A_F A_F^T by
+    levels: (L, pivot rows, rank). (The Gram matrix is formed anew: updated by the held
+    rates' columns instead, its rounding blurs which rows depend on others.)"""
+    free, held, AF = _split(A, side)
+    L, rows, rank = gram_cholesky(gram(AF), len(free), spans)
     return free, held, AF, L, rows, rank
+
+
+@njit(cache=True)
+def _with_columns(G: np.ndarray, A: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """G + A[:, cols] A[:, cols]^T: the Gram matrix of more columns (sums of products, no
+    cancellation: as exact as forming it anew)."""
+    out = G.copy()
+    m = G.shape[0]
+    for col in cols:
+        for i in range(m):
+            a = A[i, col]
+            for j in range(i + 1):
+                out[i, j] += a * A[j, col]
+    for i in range(m):
+        for j in range(i):
+            out[j, i] = out[i, j]
+    return out
 
 
 @njit(cache=True)
@@ -615,10 +640,12 @@ def _gram_search(
     nlev = len(spans)
     stages = len(trail)
     x, side = _start(lb, ub, warm[-1] if len(warm) == stages else np.zeros(0, dtype=np.int64))
-    free, held, AF, L, rows, rank = _factor(A, side, spans)
+    free, held, AF = _split(A, side)
+    GF = gram(AF)
+    L, rows, rank = gram_cholesky(GF, len(free), spans)
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     safe = len(free) < n and rank >= 0 and _safe(L, rows, spans)
-    G0 = gram(A) if len(free) < n and not safe else np.zeros((0, 0))  # all the columns' Gram
+    G0 = _with_columns(GF, A, held)  # all the columns' Gram matrix
     if safe or (len(free) < n and _conditioned(G0, n)):  # no level damped; the posture
         damping = np.zeros(nlev + 1)  # level has no freedom left where the stack (then of
         if m == n:  # rank n) has n rows
@@ -699,8 +726,6 @@ def _gram_search(
                     break
                 unique = c == s  # every row above has a pivot: nu from the triangle
                 if not unique and rank0 < 0:  # else part 2's multipliers, from all columns
-                    if safe:
-                        G0 = gram(A)
                     L0, rows0, rank0 = gram_cholesky(G0, n, spans)
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE
