@@ -252,6 +252,18 @@ GRAM_BLAS = 300_000  # `gram`'s multiply-adds above which BLAS is faster (measur
 
 
 @njit(cache=True, fastmath=FAST)
+def tmv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A.T @ x, by A's rows (no transposed copy)."""
+    m, k = A.shape
+    y = np.zeros(k)
+    for i in range(m):
+        a = x[i]
+        for h in range(k):
+            y[h] += A[i, h] * a
+    return y
+
+
+@njit(cache=True, fastmath=FAST)
 def gram(J: np.ndarray) -> np.ndarray:
     """J @ J.T: its lower triangle four entries of a row at a time (each of J[i]'s entries
     loaded once for four products), mirrored; by BLAS above GRAM_BLAS multiply-adds."""
@@ -288,8 +300,8 @@ def gram(J: np.ndarray) -> np.ndarray:
 def columns(J: np.ndarray, cols: np.ndarray, n: int) -> np.ndarray:
     """J[:, cols[:n]] (a copy)."""
     out = np.empty((J.shape[0], n))
-    for k in range(n):
-        for i in range(J.shape[0]):
+    for i in range(J.shape[0]):  # (by rows: both arrays are row-major)
+        for k in range(n):
             out[i, k] = J[i, cols[k]]
     return out
 

@@ -72,6 +72,7 @@ from wbqp.kernels.linalg import (
     mv,
     nullspace_qr,
     singular_damping,
+    tmv,
 )
 from wbqp.solvers.hierarchy import svd_rank
 
@@ -229,8 +230,8 @@ def _level(
         if posture:  # step 3
             g = x - bk
         else:
-            g = mv(np.ascontiguousarray(Ak.T), mv(Ak, x) - bk) + lam2 * (x - anchor)
-        mu = _multipliers(ZW, mv(np.ascontiguousarray(Z.T), g))
+            g = tmv(Ak, mv(Ak, x) - bk) + lam2 * (x - anchor)
+        mu = _multipliers(ZW, tmv(Z, g))
         tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
         worst, most = -1, tol
         for j in range(len(held)):
@@ -348,12 +349,11 @@ def _conditioned(G: np.ndarray, n: int) -> bool:
 @njit(cache=True)
 def _back_substitute(L: np.ndarray, rows: np.ndarray, c: np.ndarray) -> np.ndarray:
     """nu with L_P^T nu = c, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(c)."""
-    t = len(c)
     nu = c.copy()
-    for i in range(t - 1, -1, -1):
-        for j in range(i + 1, t):
-            nu[i] -= L[rows[j], i] * nu[j]
-        nu[i] /= L[rows[i], i]
+    for i in range(len(c) - 1, -1, -1):  # (by L's rows: each nu[i] found, taken from those
+        nu[i] /= L[rows[i], i]  # before it, which reads L_P row by row as it is stored)
+        for j in range(i):
+            nu[j] -= L[rows[i], j] * nu[i]
     return nu
 
 
@@ -596,7 +596,7 @@ def _held_multipliers(
         error = g[:0]
     else:
         error = mv(A[s:e], x) - b[s:e]
-        g = mv(np.ascontiguousarray(A[s:e].T), error)
+        g = tmv(A[s:e], error)
         if lam2 > 0.0:
             g += lam2 * (x - anchor)
     tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
@@ -604,7 +604,7 @@ def _held_multipliers(
         if norm:
             q = _coordinates(AF, L, rows, g[free], s)
         else:
-            q = mv(np.ascontiguousarray(L[s:e, :s].T), error)
+            q = tmv(L[s:e, :s], error)
             if lam2 > 0.0:
                 q += lam2 * _coordinates(AF, L, rows, (x - anchor)[free], s)
         nu = _back_substitute(L, rows, q)
