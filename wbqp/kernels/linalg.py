@@ -248,7 +248,7 @@ def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return y
 
 
-GRAM_BLAS = 300_000  # `gram`'s multiply-adds above which BLAS is faster (measured: 64 x 70)
+GRAM_BLAS = 300_000  # `gram`'s multiply-adds above which BLAS is used (slower at 64 x 70)
 
 
 @njit(cache=True, fastmath=FAST)
