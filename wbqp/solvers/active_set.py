@@ -227,10 +227,7 @@ def _level(
                 continue
         if len(held) == 0:
             return True
-        if posture:  # step 3
-            g = x - bk
-        else:
-            g = tmv(Ak, mv(Ak, x) - bk) + lam2 * (x - anchor)
+        g = x - bk if posture else tmv(Ak, mv(Ak, x) - bk) + lam2 * (x - anchor)  # step 3
         mu = _multipliers(ZW, tmv(Z, g))
         tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
         worst, most = -1, tol
