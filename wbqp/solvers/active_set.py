@@ -417,8 +417,8 @@ def _factor(
     A: np.ndarray, side: np.ndarray, spans: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """`_split`'s free rates F, held ones and A_F, and `gram_cholesky` of A_F A_F^T by
-    levels: (L, pivot rows, rank). (The Gram matrix is formed anew: updated by the held
-    rates' columns instead, its rounding blurs which rows depend on others.)"""
+    levels: (L, pivot rows, rank). (The Gram matrix is formed anew: all the columns' less
+    the held ones', its rounding would blur which rows depend on others.)"""
     free, held, AF = _split(A, side)
     L, rows, rank = gram_cholesky(gram(AF), len(free), spans)
     return free, held, AF, L, rows, rank
