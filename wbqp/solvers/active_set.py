@@ -425,23 +425,6 @@ def _factor(
 
 
 @njit(cache=True)
-def _with_columns(G: np.ndarray, A: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """G + A[:, cols] A[:, cols]^T: the Gram matrix of more columns (sums of products, no
-    cancellation: as exact as forming it anew)."""
-    out = G.copy()
-    m = G.shape[0]
-    for col in cols:
-        for i in range(m):
-            a = A[i, col]
-            for j in range(i + 1):
-                out[i, j] += a * A[j, col]
-    for i in range(m):
-        for j in range(i):
-            out[j, i] = out[i, j]
-    return out
-
-
-@njit(cache=True)
 def _direction(
     A: np.ndarray,
     b: np.ndarray,
@@ -642,7 +625,7 @@ def _gram_search(
     L, rows, rank = gram_cholesky(GF, len(free), spans)
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     safe = len(free) < n and rank >= 0 and _safe(L, rows, spans)
-    G0 = _with_columns(GF, A, held)  # all the columns' Gram matrix
+    G0 = GF + gram(columns(A, held, len(held)))  # all the columns' (adding is exact)
     if safe or (len(free) < n and _conditioned(G0, n)):  # no level damped; the posture
         damping = np.zeros(nlev + 1)  # level has no freedom left where the stack (then of
         if m == n:  # rank n) has n rows
@@ -667,9 +650,10 @@ def _gram_search(
         anchoring = item % 2 == 0
         row = item if k < nlev else stages - 2 + item % 2  # its row of the trail
         if lam2 < 0.0 or (anchoring and not (k < nlev and lam2 > 0.0 and previous == 0.0)):
-            trail[row] = side  # (a level with no freedom left is not solved; an anchor
-            if anchoring:  # not solved: the next tick's guess, no rate held)
+            if anchoring:  # an anchor not solved: the next tick's guess, no rate held
                 trail[row] = 0
+            else:  # a level with no freedom left is not solved
+                trail[row] = side
             continue
         norm = anchoring or k == nlev  # min ||x - target||^2: A = I, undamped
         target = zero if anchoring else x_posture
