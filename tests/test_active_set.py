@@ -18,10 +18,11 @@ from wbqp.solvers.active_set import (
     _spans,
     _stage,
     bounded_hierarchy,
+    cold_start,
     stages,
 )
 from wbqp.solvers.backends import make_backend
-from wbqp.solvers.hierarchy import damped_hierarchy
+from wbqp.solvers.hierarchy import damped_hierarchy, qp_equality_solution
 from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
 
 from .conftest import TASKS
@@ -260,6 +261,30 @@ def test_the_two_searches_agree() -> None:
             np.testing.assert_allclose(x, reference, atol=1e-9)
         decided += 1
     assert decided > 250 and damped > 100
+
+
+@pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
+def test_a_cold_start_from_the_crossed_bounds_changes_nothing_but_the_path(name: str) -> None:
+    """`cold_start` (the compiled tick's warm start after a tick without bounds): every
+    stage's row holds the bounds the hierarchy without bounds crosses, and the search from
+    it ends where the one from nowhere does, on every recorded tick where that hierarchy is
+    one projection."""
+    seen = 0
+    for problem in bound_ticks(TASKS / f"{name}.yaml"):
+        A, b, ends, xp, lb, ub = problem
+        x_free, exact = qp_equality_solution(A, b, xp)
+        if not exact:
+            continue
+        trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
+        cold_start(x_free, lb, ub, trail)
+        crossed = np.where(x_free < lb, -1, 0) + np.where(x_free > ub, 1, 0)
+        assert np.all(trail == crossed) and np.any(crossed)
+        x, _, status = bounded_hierarchy(*problem, trail)
+        cold, _, cold_status = bounded_hierarchy(*problem, COLD)
+        assert status == cold_status == SETTLED
+        np.testing.assert_allclose(x, cold, atol=1e-9)
+        seen += 1
+    assert seen > 10
 
 
 def test_an_anchor_not_solved_leaves_a_guess_with_no_rate_held() -> None:

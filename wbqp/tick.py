@@ -36,7 +36,7 @@ from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS
 from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
-from wbqp.solvers.active_set import SETTLED, bounded_hierarchy, stages
+from wbqp.solvers.active_set import SETTLED, bounded_hierarchy, cold_start, stages
 from wbqp.solvers.fsem import FsemSolver, fsem_rates
 from wbqp.solvers.hierarchy import (
     bounded_velocity,
@@ -167,6 +167,8 @@ def compiled_tick(
             solved = exact and bounded_velocity(x, lb, ub, B, c1, k.v)
             if solved:
                 k.trail[:] = 0  # no bound held: the next warm start is cold
+            elif exact:  # the bounds bind after a tick without: start from those x crosses
+                cold_start(x, lb, ub, k.trail)
         if not solved:  # near a singularity (damped, level by level), or the bounds bind
             if not k.active_set:
                 return CASCADE, q

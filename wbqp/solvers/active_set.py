@@ -810,6 +810,17 @@ def _level_by_level(
 
 
 @njit(cache=True)
+def cold_start(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, trail: np.ndarray) -> None:
+    """`trail` (in place) a warm start for a tick that has none: at the end of every stage,
+    the bounds that x, the hierarchy's solution without bounds, crosses held (-1 below lb,
+    +1 above ub). The result does not depend on it; the search starts nearer its end."""
+    for i in range(len(x)):
+        side = -1 if x[i] < lb[i] else (1 if x[i] > ub[i] else 0)
+        for row in range(len(trail)):
+            trail[row, i] = side
+
+
+@njit(cache=True)
 def stages(levels: int) -> int:
     """The rows of `bounded_hierarchy`'s trail for `levels` levels (len(ends)): each level's
     anchor and the level, then the posture level's two."""
