@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba.typed import List
 
 from wbqp.bench import bound_ticks
 from wbqp.kernels.linalg import gram_cholesky
@@ -13,10 +14,12 @@ from wbqp.solvers.active_set import (
     SETTLED,
     UNSURE,
     _factor,
+    _factor_at,
     _gram_search,
     _jump,
     _spans,
     _stage,
+    _unheld,
     bounded_hierarchy,
     cold_start,
     stages,
@@ -196,6 +199,41 @@ def test_gram_cholesky_is_the_lq_factor(seed: int) -> None:
     assert gram_cholesky(J @ J.T, 8, spans)[2] == -1
 
 
+def made(A: np.ndarray, side: np.ndarray, spans: np.ndarray) -> List:
+    """`_factor_at`'s list of factors made, with the one at `side`."""
+    factors = List()
+    factors.append((side.copy(), *_factor(A, side, spans)))
+    return factors
+
+
+def test_a_factor_is_made_once_for_each_w() -> None:
+    """`_factor_at` makes `_factor`'s factor at a W the first time and returns that one
+    (the same arrays) the next; the entry for no rate held (`_unheld`, from all the
+    columns' Gram matrix) is that factor too."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        A, _, ends, _, _, _ = random_problem(rng)
+        n, spans = A.shape[1], _spans(ends)
+        start = np.where(rng.random(n) < 0.3, -1, 0)
+        factors = made(A, start, spans)
+        side = np.where(rng.random(n) < 0.3, 1, 0)
+        first = _factor_at(A, side, spans, factors)
+        again = _factor_at(A, side.copy(), spans, factors)
+        fresh = _factor(A, side, spans)
+        assert len(factors) == (1 if np.array_equal(side, start) else 2)
+        assert all(
+            np.shares_memory(u, v) for u, v in zip(first[:5], again[:5], strict=True) if u.size
+        )
+        for u, v in zip(first, fresh, strict=True):
+            np.testing.assert_array_equal(u, v)
+        free, _, AF, L, rows, rank = _factor(A, np.zeros(n, dtype=np.int64), spans)
+        unheld = _unheld(A, *gram_cholesky(A @ A.T, n, spans))
+        assert np.all(unheld[0] == 0) and np.array_equal(unheld[1], free) and len(unheld[2]) == 0
+        np.testing.assert_array_equal(unheld[3], AF)
+        assert unheld[6] == rank and np.array_equal(unheld[5], rows)
+        np.testing.assert_allclose(unheld[4], L, atol=1e-12)
+
+
 def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:
     """`_jump`'s shortcut: a guess that leaves fewer free rates than the rows above have
     pivots (some held rates freed, or none) is refused without a factor; with the factor
@@ -221,7 +259,10 @@ def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:
         if len(held) and rng.random() < 0.5:
             guess[rng.choice(held)] = 0  # one freed
         args = (A, b, spans, k, False, 0.0, xp, np.zeros(n), x, side, lb >= ub, lb, ub, guess)
-        quick, factored = _jump(*args, c), _jump(*args, 0)
+        quick, factored = (
+            _jump(*args, c, made(A, side, spans)),
+            _jump(*args, 0, made(A, side, spans)),
+        )
         if np.sum(guess == 0) < c:
             assert not quick[0] and quick[-1] == -1  # no factor made
             assert not factored[0] and factored[-1] >= 0

@@ -22,7 +22,8 @@ represented in one of two ways:
 
   - part 1, `_gram_search`: the LQ factor L of A's columns of the free rates F,
     A[:, F] = L Q^T, from the Cholesky factor of their Gram matrix A_F A_F^T pivoting
-    within each level (`wbqp.kernels.linalg.gram_cholesky`, made anew when W changes;
+    within each level (`wbqp.kernels.linalg.gram_cholesky`, made once for each W the tick
+    holds (`_factor_at`);
     Q stays implicit, Q[:, :t] = A_F[pivot rows]^T L_P^-T). With c the pivots above level
     k and r its own, D = Q[:, c:], A_k D = L[s:e, c:c+r] (zero beyond), and where every row
     above has a pivot nu solves L_P^T nu = (Q^T g_F)[:c], a triangular system. A held rate
@@ -57,6 +58,8 @@ over its 240 ticks; 10 -> 6 on the tick where the damping starts).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -425,6 +428,39 @@ def _factor(
 
 
 @njit(cache=True)
+def _factor_at(
+    A: np.ndarray, side: np.ndarray, spans: np.ndarray, made: list[Any]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """`_factor` at `side`, or the one made at the same sides earlier in the search (`made`:
+    (sides, `_factor`) of each, appended to): a search that comes back to a W, or a stage
+    that guesses one already seen (the W the tick started on, or none held), factors it
+    once."""
+    for entry in made:
+        if np.all(entry[0] == side):
+            return entry[1], entry[2], entry[3], entry[4], entry[5], entry[6]
+    free, held, AF, L, rows, rank = _factor(A, side, spans)
+    made.append((side.copy(), free, held, AF, L, rows, rank))
+    return free, held, AF, L, rows, rank
+
+
+@njit(cache=True)
+def _unheld(
+    A: np.ndarray, L0: np.ndarray, rows0: np.ndarray, rank0: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """`_factor_at`'s entry for no rate held, from all the columns' factor L0."""
+    n = A.shape[1]
+    return (
+        np.zeros(n, dtype=np.int64),
+        np.arange(n),
+        np.zeros(0, dtype=np.int64),
+        columns(A, np.arange(n), n),
+        L0,
+        rows0,
+        rank0,
+    )
+
+
+@njit(cache=True)
 def _direction(
     A: np.ndarray,
     b: np.ndarray,
@@ -492,6 +528,7 @@ def _jump(
     ub: np.ndarray,
     guess: np.ndarray,
     c: int,
+    made: list[Any],
 ) -> tuple[
     bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int
 ]:
@@ -516,7 +553,7 @@ def _jump(
     for _ in range(JUMP_TRIES):
         if np.sum(new == 0) < c:
             return unfactored
-        free, held, AF, L, rows, rank = _factor(A, new, spans)
+        free, held, AF, L, rows, rank = _factor_at(A, new, spans, made)
         refused = (False, x, side, free, held, AF, L, rows, rank)
         if rank < 0:
             return refused
@@ -623,6 +660,7 @@ def _gram_search(
     free, held, AF = _split(A, side)
     GF = gram(AF)
     L, rows, rank = gram_cholesky(GF, len(free), spans)
+    made = [(side.copy(), free, held, AF, L, rows, rank)]  # the factors of the W seen so far
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     safe = len(free) < n and rank >= 0 and _safe(L, rows, spans)
     G0 = GF + gram(columns(A, held, len(held)))  # all the columns' (adding is exact)
@@ -634,6 +672,7 @@ def _gram_search(
     else:  # the dampings are those without bounds
         if len(free) < n:
             L0, rows0, rank0 = gram_cholesky(G0, n, spans)
+            made.append(_unheld(A, L0, rows0, rank0))
         if rank0 < 0:
             return x, side, UNSURE
         damping, regular = _damping_of(L0, rows0, spans, n)
@@ -670,7 +709,22 @@ def _gram_search(
             c = _stage(rows, spans, k, anchoring, m)[2] if rank >= 0 else 0  # stage's first
             guess = warm[row]  # change of W; c: the pivots above, for `_jump`'s shortcut
             jump = _jump(
-                A, b, spans, k, anchoring, lam2, target, anchor, x, side, decided, lb, ub, guess, c
+                A,
+                b,
+                spans,
+                k,
+                anchoring,
+                lam2,
+                target,
+                anchor,
+                x,
+                side,
+                decided,
+                lb,
+                ub,
+                guess,
+                c,
+                made,
             )
             if jump[0]:
                 x, side, free, held, AF, L, rows, rank = jump[1:]
@@ -708,6 +762,7 @@ def _gram_search(
                 unique = c == s  # every row above has a pivot: nu from the triangle
                 if not unique and rank0 < 0:  # else part 2's multipliers, from all columns
                     L0, rows0, rank0 = gram_cholesky(G0, n, spans)
+                    made.append(_unheld(A, L0, rows0, rank0))
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE
                 mu, tol = _held_multipliers(
@@ -745,11 +800,12 @@ def _gram_search(
                     ub,
                     warm[row],
                     c - 1 if block >= 0 else c,  # (a rate joined W: the rank fell by one at most)
+                    made,
                 )
                 if jump[0]:
                     x, side, free, held, AF, L, rows, rank = jump[1:]
                     continue
-            free, held, AF, L, rows, rank = _factor(A, side, spans)
+            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made)
         if not settled:
             status = NOT_SETTLED
         trail[row] = side
