@@ -428,6 +428,14 @@ def _factor(
 
 
 @njit(cache=True)
+def _with_held(GF: np.ndarray, A: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """All the columns' Gram matrix A A^T from the free ones', GF: plus the held columns'
+    (adding is exact; removing them would blur which rows depend on others)."""
+    G0: np.ndarray = GF + gram(columns(A, held, len(held)))
+    return G0
+
+
+@njit(cache=True)
 def _factor_at(
     A: np.ndarray, side: np.ndarray, spans: np.ndarray, made: list[Any]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -663,7 +671,8 @@ def _gram_search(
     made = [(side.copy(), free, held, AF, L, rows, rank)]  # the factors of the W seen so far
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     safe = len(free) < n and rank >= 0 and _safe(L, rows, spans)
-    G0 = GF + gram(columns(A, held, len(held)))  # all the columns' (adding is exact)
+    held0 = held  # (the start's held rates: all the columns' Gram matrix is GF plus theirs)
+    G0 = np.zeros((0, 0)) if safe else _with_held(GF, A, held0)  # (not needed where safe)
     if safe or (len(free) < n and _conditioned(G0, n)):  # no level damped; the posture
         damping = np.zeros(nlev + 1)  # level has no freedom left where the stack (then of
         if m == n:  # rank n) has n rows
@@ -761,6 +770,8 @@ def _gram_search(
                     break
                 unique = c == s  # every row above has a pivot: nu from the triangle
                 if not unique and rank0 < 0:  # else part 2's multipliers, from all columns
+                    if safe:
+                        G0 = _with_held(GF, A, held0)
                     L0, rows0, rank0 = gram_cholesky(G0, n, spans)
                     made.append(_unheld(A, L0, rows0, rank0))
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
