@@ -1,7 +1,7 @@
 """The kernel table of docs/performance.md: `bounded_hierarchy` alone on the ticks of
-tasks/hands_out_of_reach.yaml and tasks/deep_squat.yaml where bounds bind (and the hands
-task with limits.acceleration 20, limits.braking 2), each tick warm-started from the one
-before as in the compiled tick, the best of seven passes per tick, in us.
+tasks/hands_out_of_reach.yaml and tasks/deep_squat.yaml (and the hands task with
+limits.acceleration 20, limits.braking 2): the compiled tick's calls (`wbqp.bench.bound_ticks`),
+each from its own warm start, in their order; the best of seven passes per call, in us.
 
     python bench/active_set_kernel.py
     python bench/active_set_kernel.py --against ../old  # another checkout, interleaved
@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 import wbqp.solvers.active_set
-from wbqp.bench import BoundProblem, bound_ticks
+from wbqp.bench import BoundTick, bound_ticks
 
 ROOT = Path(__file__).resolve().parent.parent
 PASSES = 7
@@ -42,32 +42,26 @@ def load(checkout: Path) -> ModuleType:
     return module
 
 
-def cold(module: ModuleType) -> np.ndarray:
-    """The module's empty warm start: a trail (2-d) where it has `stages`, else sides."""
-    return np.zeros((0, 0) if hasattr(module, "stages") else 0, dtype=np.int64)
-
-
-def one_pass(module: ModuleType, problems: list[BoundProblem]) -> np.ndarray:
-    """Each tick's time [s], warm-started from the tick before."""
+def one_pass(module: ModuleType, calls: list[BoundTick]) -> np.ndarray:
+    """Each call's time [s], in order, from its warm start."""
     solve: Any = module.bounded_hierarchy  # (numba's dispatcher, untyped)
-    times = np.zeros(len(problems))
-    warm = cold(module)
-    for j, problem in enumerate(problems):
+    times = np.zeros(len(calls))
+    for j, (problem, warm) in enumerate(calls):
         start = time.perf_counter()
-        warm = solve(*problem, warm)[1]
+        solve(*problem, warm)
         times[j] = time.perf_counter() - start
     return times
 
 
-def kernel_us(modules: list[ModuleType], problems: list[BoundProblem]) -> list[np.ndarray]:
-    """Each module's best time per tick over PASSES passes [us], the modules' passes
+def kernel_us(modules: list[ModuleType], calls: list[BoundTick]) -> list[np.ndarray]:
+    """Each module's best time per call over PASSES passes [us], the modules' passes
     interleaved."""
     for module in modules:
-        module.bounded_hierarchy(*problems[0], cold(module))  # compiled before timing
-    times = np.full((len(modules), len(problems)), np.inf)
+        module.bounded_hierarchy(*calls[0][0], calls[0][1])  # compiled before timing
+    times = np.full((len(modules), len(calls)), np.inf)
     for _ in range(PASSES):
         for i, module in enumerate(modules):
-            times[i] = np.minimum(times[i], one_pass(module, problems))
+            times[i] = np.minimum(times[i], one_pass(module, calls))
     return [row * 1e6 for row in times]
 
 
@@ -87,11 +81,11 @@ def main() -> None:
         "hands, acceleration 20, braking 2": bound_ticks(hands, 20.0, 2.0),
     }
     print("| ticks | kernel | median | p90 | p95 | p99 | max |")
-    for name, problems in cases.items():
-        for label, us in zip(names, kernel_us(modules, problems), strict=True):
+    for name, calls in cases.items():
+        for label, us in zip(names, kernel_us(modules, calls), strict=True):
             figures = np.percentile(us, [50, 90, 95, 99, 100])
             row = " | ".join(f"{v:.1f}" for v in figures)
-            print(f"| {name} ({len(problems)}) | {label} | {row} |")
+            print(f"| {name} ({len(calls)}) | {label} | {row} |")
 
 
 if __name__ == "__main__":

@@ -59,15 +59,13 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=8.0, help="time profiled [s]")
     parser.add_argument("--ticks", type=int, default=8, help="the slowest ticks profiled")
     args = parser.parse_args()
-    problems = bound_ticks(ROOT / "tasks" / "hands_out_of_reach.yaml")
+    calls = bound_ticks(ROOT / "tasks" / "hands_out_of_reach.yaml")
     solve: Any = active_set.bounded_hierarchy
-    for _ in range(2):  # compiled on the first pass; each tick's warm start and time
-        warm = np.zeros((0, 0), dtype=np.int64)
-        warms, times = [], []
-        for problem in problems:
-            warms.append(warm)
+    for _ in range(2):  # compiled on the first pass; each call's time from its warm start
+        times = []
+        for problem, warm in calls:
             start = time.perf_counter()
-            warm = solve(*problem, warm)[1]
+            solve(*problem, warm)
             times.append(time.perf_counter() - start)
     slowest = np.argsort(times)[::-1][: args.ticks]
     points = entry_points()
@@ -81,7 +79,7 @@ def main() -> None:
     end = time.time() + args.seconds
     while time.time() < end:
         for j in slowest:
-            solve(*problems[j], warms[j])
+            solve(*calls[j][0], calls[j][1])
     perf.terminate()
     perf.wait()
     report = subprocess.run(
@@ -101,7 +99,7 @@ def main() -> None:
             i = bisect.bisect_right(starts, int(symbol, 16)) - 1
             symbol = short(points[i][1]) if i >= 0 else "(compiled code, unknown)"
         shares[symbol] += percent
-    print(f"ticks {sorted(slowest.tolist())} of {len(problems)}, {args.seconds} s")
+    print(f"calls {sorted(slowest.tolist())} of {len(calls)}, {args.seconds} s")
     for symbol, share in sorted(shares.items(), key=lambda item: -item[1])[:30]:
         print(f"{share:6.2f}%  {symbol}")
     shutil.rmtree(CACHE, ignore_errors=True)

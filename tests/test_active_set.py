@@ -145,15 +145,13 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
 
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
 def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
-    """Every third tick, cold and warm-started from the tick before's trail: both equal the
-    cascade, and they are the same rates, damped ticks included (the damping's anchor is
-    the level above's least-norm optimum, wherever the search starts)."""
-    problems = bound_ticks(TASKS / f"{name}.yaml")
-    assert len(problems) > 20
-    warm = COLD
+    """Every third of the compiled tick's calls, from its warm start and cold: both equal
+    the cascade, and they are the same rates, damped ticks included (the damping's anchor
+    is the level above's least-norm optimum, wherever the search starts)."""
+    calls = bound_ticks(TASKS / f"{name}.yaml")
+    assert len(calls) > 20
     warmed = damped = 0
-    for before, problem in zip(problems[::3], problems[1::3], strict=False):
-        warm = bounded_hierarchy(*before, warm)[1]
+    for problem, warm in calls[1::3]:
         x, trail, status = bounded_hierarchy(*problem, warm)
         cold, _, cold_status = bounded_hierarchy(*problem, COLD)
         assert status == cold_status == SETTLED
@@ -167,6 +165,31 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
             warmed += 1
             damped += any(Reference().solve(problem)[2])
     assert warmed > 3 and (damped > 0 or name == "deep_squat")
+
+
+@pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
+def test_the_recorded_calls_start_where_the_compiled_tick_starts(name: str) -> None:
+    """`bound_ticks`' warm starts are the compiled tick's (`projection_first`): each the trail
+    the call before left (the bounds held since), or, after a tick the projection ended,
+    `cold_start`'s from the projection, or none where the hierarchy is damped."""
+    calls = bound_ticks(TASKS / f"{name}.yaml")
+    chained = cold = none = 0
+    left = COLD
+    for problem, warm in calls:
+        A, b, _, xp, lb, ub = problem
+        x_free, exact = qp_equality_solution(A, b, xp)
+        if len(left) and np.array_equal(warm, left):
+            chained += 1
+        elif exact:
+            start = np.zeros_like(warm)
+            cold_start(x_free, lb, ub, start)
+            assert np.array_equal(warm, start)
+            cold += 1
+        else:
+            assert not np.any(warm)
+            none += 1
+        left = bounded_hierarchy(*problem, warm)[1]
+    assert chained > 20 and cold > 0 and chained + cold + none == len(calls)
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -311,10 +334,10 @@ def test_a_cold_start_from_the_crossed_bounds_changes_nothing_but_the_path(name:
     it ends where the one from nowhere does, on every recorded tick where that hierarchy is
     one projection."""
     seen = 0
-    for problem in bound_ticks(TASKS / f"{name}.yaml"):
+    for problem, _ in bound_ticks(TASKS / f"{name}.yaml"):
         A, b, ends, xp, lb, ub = problem
         x_free, exact = qp_equality_solution(A, b, xp)
-        if not exact:
+        if not exact or np.all((lb <= x_free) & (x_free <= ub)):  # (a tick after bounds)
             continue
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
         cold_start(x_free, lb, ub, trail)

@@ -1,6 +1,7 @@
 """Joint bounds: the braking against its closed form near both stops, upper and lower bounds
 binding alone on real ticks (the compiled path and the Python path against the cascade),
-the mirrored right hand out of reach, and `active_bounds` in the run's npz."""
+the mirrored right hand out of reach, `active_bounds` in the run's npz, and the Python tick's
+run equal to the compiled tick's where bounds bind."""
 
 from __future__ import annotations
 
@@ -10,10 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wbqp.bench import RecordingQpSolver
 from wbqp.command import build_command
 from wbqp.controller import Controller
 from wbqp.limits import JointLimits
 from wbqp.robot import Robot
+from wbqp.run import run
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import load_task
 
@@ -167,3 +170,15 @@ def test_acceleration_limits_and_gentle_braking_keep_the_zmp_on_p_d(tmp_path: Pa
     assert np.linalg.norm(d["zmp"] - d["zmp_ref"], axis=1).max() < 15e-3
     assert np.count_nonzero(d["active_bounds"]) > 200
     assert json.loads(js.read_text())["max_joint_limit_violation_rad"] <= 1e-9
+
+
+def test_a_subclass_that_solves_its_own_way_gets_the_python_tick_and_the_same_run() -> None:
+    """A QP subclass overriding `search` gets the Python tick (`make_tick`), so its method
+    runs (the compiled tick would not call it); that run is the compiled tick's, on a task where
+    bounds bind (the same configurations to 1e-8 rad, bounds held on the same ticks)."""
+    task, robot = load_task(TASKS / "hands_out_of_reach.yaml")
+    recording = RecordingQpSolver(robot)
+    python, compiled = run(task, robot, "qp", solver=recording), run(task, robot, "qp")
+    assert len(recording.calls) > 100
+    np.testing.assert_allclose(python.q, compiled.q, atol=1e-8)  # (their kinematics round apart)
+    np.testing.assert_array_equal(python.active_bounds, compiled.active_bounds)

@@ -32,10 +32,8 @@ from wbqp.kinematics import LWA
 from wbqp.record import Measures, RunRecord, summary
 from wbqp.robot import Robot
 from wbqp.robot_config import models_share
-from wbqp.roles import N_SLOTS
 from wbqp.run import run
 from wbqp.solvers.backends import available_backends
-from wbqp.solvers.hierarchy import INSIDE
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile, load_task
 from wbqp.types import FEET, HANDS, LIMBS, FloatArray, IntArray
@@ -62,31 +60,45 @@ def stacks(tasks_dir: Path) -> list[Stack]:
 
 
 BoundProblem = tuple[FloatArray, FloatArray, IntArray, FloatArray, FloatArray, FloatArray]
+BoundTick = tuple[BoundProblem, IntArray]  # a problem and the trail the active set starts from
 
 
-def bound_ticks(path: Path, acceleration: float = 0.0, braking: float = 20.0) -> list[BoundProblem]:
-    """The active set's problems (A, b, level ends, x_posture, lb, ub) at every tick of a
-    task file where the hierarchy without bounds leaves them; `acceleration`, `braking`
-    the limits' a_max [rad/s^2]. The run goes through the cascade on daqp in Python, so
-    that each tick reaches `QpSolver.finish`."""
+class RecordingQpSolver(QpSolver):
+    """The QP, keeping each active-set call: the problem and its warm start. (A subclass
+    that overrides `search` gets the Python tick, `wbqp.tick.make_tick`, so every call
+    passes here.)"""
+
+    def __init__(self, robot: Robot, **options: Any) -> None:
+        super().__init__(robot, **options)
+        self.calls: list[BoundTick] = []
+
+    def search(
+        self,
+        A: FloatArray,
+        b: FloatArray,
+        ends: IntArray,
+        x_posture: FloatArray,
+        lb: FloatArray,
+        ub: FloatArray,
+    ) -> tuple[FloatArray, bool]:
+        problem = (A.copy(), b.copy(), ends.copy(), x_posture.copy(), lb.copy(), ub.copy())
+        self.calls.append((problem, self.trail.copy()))
+        return super().search(A, b, ends, x_posture, lb, ub)
+
+
+def bound_ticks(path: Path, acceleration: float = 0.0, braking: float = 20.0) -> list[BoundTick]:
+    """The active set's calls over a run of a task file, as the compiled tick makes them:
+    each problem (A, b, level ends, x_posture, lb, ub) with its warm start, on every tick
+    the hierarchy without bounds does not end (`projection_first`: the bounds bind, or
+    did the tick before, or the hierarchy is damped); `acceleration`, `braking` the
+    limits' a_max [rad/s^2]."""
     task, robot = load_task(path)
-    solver = QpSolver(robot, backend="daqp", acceleration_limit=acceleration, braking=braking)
+    solver = RecordingQpSolver(robot, acceleration_limit=acceleration, braking=braking)
     ctl = Controller.of_task(task, robot, "qp", backend=solver)
-    problems: list[BoundProblem] = []
-    finish = solver.finish
-
-    def capture(kin: Any, cmd: Any, lb: FloatArray, ub: FloatArray) -> Any:
-        A, b, _, _, index = solver.stack(kin, cmd)
-        xp = solver.posture_gain * (solver.q_nominal - kin.q[7:])
-        if solver.resolution(kin, cmd, xp, lb, ub)[1] != INSIDE:
-            problems.append((A, b, index[:N_SLOTS].copy(), xp, lb.copy(), ub.copy()))
-        return finish(kin, cmd, lb, ub)
-
-    solver.finish = capture  # type: ignore[method-assign]
     q = ctl.q0
     for _ in range(ctl.n_ticks or 0):
         q = ctl.step(q).q_next
-    return problems
+    return solver.calls
 
 
 def stats(ticks_s: np.ndarray) -> dict[str, float]:

@@ -4,11 +4,12 @@ In order, each step the kernel of its own module:
   1. u by the posture law, Eq. (30) (`wbqp.control.posture.posture_law`), plus the
      disturbance of Eq. (27);
   2. the Command's feedback twists (`wbqp.command.command_twists`, see wbqp.command);
-  3. the resolution: FSEM (`wbqp.solvers.fsem.fsem_rates`) or the QP: the hierarchy without
-     bounds as one projection (`wbqp.solvers.hierarchy.qp_equality_solution`), kept where
-     it applies and is inside the joint bounds (`wbqp.limits.joint_bounds`), else the
-     active set (`wbqp.solvers.active_set.bounded_hierarchy`: damped near singularities as
-     the hierarchy without bounds is, and the same as it where no bound binds);
+  3. the resolution: FSEM (`wbqp.solvers.fsem.fsem_rates`) or the QP: where the tick before
+     held no bound, the hierarchy without bounds as one projection, kept where it applies
+     and is inside the joint bounds (`wbqp.limits.joint_bounds`); else the active set
+     (`wbqp.solvers.active_set.bounded_hierarchy`: damped near singularities as the
+     hierarchy without bounds is, and the same as it where no bound binds), warm-started
+     from the trail (both `wbqp.solvers.active_set.projection_first`, as `QpSolver.finish`);
   4. q (+) v dt with the contacts held (`wbqp.contacts.advance`);
   5. the kinematics at the new configuration, for the next tick (`wbqp.tree`).
 It is the same sequence as the Python path (PostureController, build_command,
@@ -36,14 +37,9 @@ from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS
 from wbqp.scenario import GRAVITY, References
 from wbqp.solvers import Solution, Solver
-from wbqp.solvers.active_set import SETTLED, bounded_hierarchy, cold_start, stages
+from wbqp.solvers.active_set import SETTLED, bounded_hierarchy, projection_first, stages
 from wbqp.solvers.fsem import FsemSolver, fsem_rates
-from wbqp.solvers.hierarchy import (
-    bounded_velocity,
-    qp_equality_solution,
-    qp_stack,
-    slot_residuals,
-)
+from wbqp.solvers.hierarchy import bounded_velocity, qp_stack, slot_residuals
 from wbqp.solvers.qp import QpSolver, unmet_tasks
 from wbqp.tree import tree_kinematics
 from wbqp.types import LIMBS, FloatArray
@@ -161,20 +157,15 @@ def compiled_tick(
             k.w_d,
         )
         lb, ub = k.bounds[0], k.bounds[1]
-        solved = False
-        if k.shortcut and not np.any(k.trail[-1]):  # bounds held last tick: likely again
-            x, exact = qp_equality_solution(A, b, x_posture)
-            solved = exact and bounded_velocity(x, lb, ub, B, c1, k.v)
-            if solved:
-                k.trail[:] = 0  # no bound held: the next warm start is cold
-            elif exact:  # the bounds bind after a tick without: start from those x crosses
-                cold_start(x, lb, ub, k.trail)
+        solved = k.shortcut and projection_first(A, b, B, c1, x_posture, lb, ub, k.trail, k.v)
         if not solved:  # near a singularity (damped, level by level), or the bounds bind
             if not k.active_set:
+                k.trail[:] = 0  # the cascade leaves no warm start
                 return CASCADE, q
             x, trail, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail)
             k.trail[:] = trail  # the next tick's warm start
             if settled != SETTLED:
+                k.trail[:] = 0
                 return CASCADE, q
             bounded_velocity(x, lb, ub, B, c1, k.v)
             status = SOLVED
@@ -390,10 +381,19 @@ class CompiledTick(Tick):
         return q_next, Solution(self.v, active=active)
 
 
+SOLVING = ("solve", "finish", "search")  # the methods the compiled tick does instead
+
+
 def make_tick(
     robot: Robot, solver: Solver, controller: PostureController, contacts: ContactKeeper, dt: float
 ) -> Tick:
-    """The compiled tick for wbqp's solvers, the Python one for the others (placo)."""
-    if isinstance(solver, FsemSolver | QpSolver):
-        return CompiledTick(robot, solver, controller, contacts, dt)
+    """The compiled tick for wbqp's solvers, the Python one for the others (placo) and for a
+    subclass of wbqp's that overrides how they solve (SOLVING), so that its methods run."""
+    for base in (FsemSolver, QpSolver):
+        if isinstance(solver, base) and all(
+            getattr(type(solver), name) is getattr(base, name)
+            for name in SOLVING
+            if hasattr(base, name)
+        ):
+            return CompiledTick(robot, solver, controller, contacts, dt)
     return Tick(solver, controller, contacts, dt)

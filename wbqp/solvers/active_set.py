@@ -77,7 +77,7 @@ from wbqp.kernels.linalg import (
     singular_damping,
     tmv,
 )
-from wbqp.solvers.hierarchy import svd_rank
+from wbqp.solvers.hierarchy import bounded_velocity, qp_equality_solution, svd_rank
 
 SETTLED, NOT_SETTLED = 0, 1  # bounded_hierarchy's status
 UNSURE = 2  # _gram_search's: `_level_by_level` decides
@@ -885,6 +885,36 @@ def cold_start(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, trail: np.ndarray)
         side = -1 if x[i] < lb[i] else (1 if x[i] > ub[i] else 0)
         for row in range(len(trail)):
             trail[row, i] = side
+
+
+@njit(cache=True)
+def projection_first(
+    A: np.ndarray,
+    b: np.ndarray,
+    B: np.ndarray,
+    c1: np.ndarray,
+    x_posture: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    trail: np.ndarray,
+    v: np.ndarray,
+) -> bool:
+    """The warm-start policy of the QP's tick (`wbqp.tick.compiled_tick`, `QpSolver.finish`):
+    where `trail` (the tick before's) holds no bound, the hierarchy without bounds as one
+    projection (`qp_equality_solution`). Returns whether that applies and is inside [lb, ub]:
+    then v = its full velocity (`bounded_velocity`) and the trail is zeroed (the next warm
+    start is cold). Where it applies and leaves the bounds, `trail` becomes `cold_start`'s
+    for the active set. Where the trail holds bounds they likely bind again: nothing is
+    tried, and the active set starts from it."""
+    if np.any(trail[-1]):
+        return False
+    x, exact = qp_equality_solution(A, b, x_posture)
+    if exact and bounded_velocity(x, lb, ub, B, c1, v):
+        trail[:] = 0
+        return True
+    if exact:
+        cold_start(x, lb, ub, trail)
+    return False
 
 
 @njit(cache=True)

@@ -20,8 +20,12 @@ singular value under SIGMA_SAFE (the common case), every level is met and the hi
 solution is one projection, `wbqp.solvers.hierarchy.qp_equality_solution`; otherwise it is found by
 nullspace projections level by level, damped near singularities (`wbqp.solvers.hierarchy.
 damped_hierarchy`, compiled; `lexicographic_lstsq` is the same in Python, for the cascade's
-damping). `wbqp.solvers.hierarchy.qp_resolution` does all that in one compiled call. Set
-`qp.unconstrained_first: false` to always run the active set (or the cascade).
+damping). `wbqp.solvers.hierarchy.qp_resolution` does all that in one compiled call. With
+the active set, the projection is tried only where the tick before held no bound (else the
+bounds likely bind again), and the active set starts from the trail of the tick before, or
+from the bounds the projection crosses (`wbqp.solvers.active_set.projection_first`, the
+compiled tick's policy too). Set `qp.unconstrained_first: false` to always run the active
+set (or the cascade).
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ from wbqp.limits import JointLimits
 from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS, SLOT_BODY, SLOT_COM, SLOT_STILL
 from wbqp.solvers import Solution
-from wbqp.solvers.active_set import SETTLED, bounded_hierarchy, stages
+from wbqp.solvers.active_set import SETTLED, bounded_hierarchy, projection_first, stages
 from wbqp.solvers.backends import ACTIVE_SET, CASCADE_FALLBACK, Backend, make_backend
 from wbqp.solvers.hierarchy import INSIDE, RANK_TOL, qp_resolution, qp_stack, slot_residuals
 from wbqp.types import LIMBS, FloatArray, IntArray
@@ -154,30 +158,50 @@ class QpSolver:
         return sol
 
     def finish(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
-        """The tick within the bounds [lb, ub]: the hierarchy without them (compiled), else
-        the active set (compiled) or the cascade."""
+        """The tick within the bounds [lb, ub] as the compiled tick does it: the hierarchy
+        without them where the tick before held none (`projection_first`), else the active
+        set from the trail (`search`); else, or on a cascade backend, the cascade (after the
+        hierarchy without bounds damped near singularities, which may be inside them)."""
         x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
-        if self.unconstrained_first:  # the hierarchy without bounds is inside them: done
-            v, status, residuals = self.resolution(kin, cmd, x_posture, lb, ub)
-            if status == INSIDE:
-                return Solution(
-                    v,
-                    unmet=unmet_tasks(residuals, cmd.roles),
-                    active=self.limits.active(v[6:], lb, ub),
-                )
+        A, b, B, c1, index = self.stack(kin, cmd)
+        v = np.zeros(A.shape[1] + 6)
+        if self.unconstrained_first and projection_first(
+            A, b, B, c1, x_posture, lb, ub, self.trail, v
+        ):
+            return Solution(v, active=self.limits.active(v[6:], lb, ub))
         if self.active_set:
-            A, b, B, c1, index = self.stack(kin, cmd)
-            x, self.trail, settled = bounded_hierarchy(
-                A, b, index[:N_SLOTS], x_posture, lb, ub, self.trail
-            )
-            if settled == SETTLED:
+            x, settled = self.search(A, b, index[:N_SLOTS], x_posture, lb, ub)
+            if settled:
                 residuals = slot_residuals(A, b, x, index)
                 return Solution(
                     np.concatenate([B @ x[c1 - 6], x]),
                     unmet=unmet_tasks(residuals, cmd.roles),
                     active=self.limits.active(x, lb, ub),
                 )
+        self.trail[:] = 0  # the cascade leaves no warm start
+        if self.unconstrained_first:
+            v, status, residuals = qp_resolution(A, b, B, c1, index, x_posture, lb, ub)
+            if status == INSIDE:
+                return Solution(
+                    v,
+                    unmet=unmet_tasks(residuals, cmd.roles),
+                    active=self.limits.active(v[6:], lb, ub),
+                )
         return self.resolve(kin, cmd, lb, ub)
+
+    def search(
+        self,
+        A: FloatArray,
+        b: FloatArray,
+        ends: IntArray,
+        x_posture: FloatArray,
+        lb: FloatArray,
+        ub: FloatArray,
+    ) -> tuple[FloatArray, bool]:
+        """The active set (`bounded_hierarchy`) warm-started from the trail, which it
+        replaces: the joint rates, and whether it settled."""
+        x, self.trail, settled = bounded_hierarchy(A, b, ends, x_posture, lb, ub, self.trail)
+        return x, settled == SETTLED
 
     def resolve(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
         """The tick in Python: the hierarchy without bounds by nullspace projections, then the
