@@ -11,7 +11,9 @@ from wbqp.kernels.linalg import (
     SIGMA_SAFE,
     cholesky_into,
     cholesky_solve,
+    least_norm_solve,
     smallest_eigenvalue,
+    symmetric_eigen,
     well_conditioned,
 )
 from wbqp.kernels.so3 import log3, log3_error
@@ -172,3 +174,28 @@ def test_joint_bounds_keep_every_joint_in_range(talos: Robot) -> None:
     outside[7] = limits.q_max[0] + 0.5  # a joint past its stop may only come back
     lb, ub = limits.bounds(outside, dt)
     assert ub[0] < 0 and lb[0] <= ub[0]
+
+
+def test_symmetric_eigen_and_the_least_norm_solve_are_lapacks() -> None:
+    """`symmetric_eigen` against LAPACK's eigh (eigenvalues to 1e-13 of the norm, V
+    orthonormal, S = V diag(w) V^T) on random symmetric and rank-deficient positive
+    semidefinite matrices of 1-12 rows; `least_norm_solve` equals the pseudoinverse with the
+    same cut (the solution of least norm: none of it along the null directions)."""
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        n = int(rng.integers(1, 13))
+        if trial % 2:
+            Y = rng.standard_normal((n, int(rng.integers(0, n + 1))))
+            S = Y @ Y.T
+        else:
+            M = rng.standard_normal((n, n))
+            S = M + M.T
+        w, V = symmetric_eigen(S)
+        scale = max(1.0, float(np.max(np.abs(S))))
+        np.testing.assert_allclose(np.sort(w), np.linalg.eigvalsh(S), atol=1e-13 * scale)
+        np.testing.assert_allclose(V.T @ V, np.eye(n), atol=1e-13)
+        np.testing.assert_allclose(V @ np.diag(w) @ V.T, S, atol=1e-13 * scale)
+        if trial % 2:
+            r = S @ rng.standard_normal(n) + rng.standard_normal(n)
+            x = least_norm_solve(S, r, 1e-10)
+            np.testing.assert_allclose(x, np.linalg.pinv(S, rcond=1e-10) @ r, atol=1e-9)

@@ -35,6 +35,7 @@ GRAM_PIVOT_TOL = 1e-12  # `gram_cholesky`: a pivot^2 under this, relative to its
 GRAM_ZERO_TOL = 1e-13  # not clearly one; under this it is none (the row depends on the pivots)
 EPS = float(np.finfo(np.float64).eps)
 NEWTON_STEPS = 12  # `smallest_eigenvalue`'s steps before it bisects
+JACOBI_SWEEPS = 30  # `symmetric_eigen`'s most sweeps (it converges quadratically: a few)
 
 
 FAST = {"reassoc", "contract"}  # let LLVM vectorise the dot products (no nan/inf assumptions)
@@ -104,6 +105,63 @@ def gram_damping(G: np.ndarray, L: np.ndarray) -> float:
     if cholesky_into(G, -SIGMA2, L):
         return 0.0
     return singular_damping(np.sqrt(smallest_eigenvalue(G, SIGMA2)))
+
+
+@njit(cache=True)
+def symmetric_eigen(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The eigenvalues w and orthonormal eigenvectors V (columns) of a symmetric S, S = V
+    diag(w) V^T, by cyclic Jacobi rotations until the part off the diagonal is under EPS of
+    S's norm. For the active set's few rows, where LAPACK's call, and its code when cold
+    (tens of us on this VM), cost more than the work."""
+    n = S.shape[0]
+    A = S.copy()
+    V = np.eye(n)
+    norm2 = 0.0
+    for i in range(n):
+        for j in range(n):
+            norm2 += A[i, j] * A[i, j]
+    for _ in range(JACOBI_SWEEPS):
+        off = 0.0
+        for p in range(n):
+            for q in range(p + 1, n):
+                off += 2.0 * A[p, q] * A[p, q]
+        if off <= EPS * EPS * norm2:
+            break
+        for p in range(n):
+            for q in range(p + 1, n):
+                if A[p, q] == 0.0:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * A[p, q])  # the rotation that zeroes
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))  # A[p, q]: t = tan,
+                if theta < 0.0:  # the smaller root of t^2 + 2 theta t - 1 = 0
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):  # A J, then J^T (A J), then V J
+                    a, b = A[k, p], A[k, q]
+                    A[k, p], A[k, q] = c * a - s * b, s * a + c * b
+                for k in range(n):
+                    a, b = A[p, k], A[q, k]
+                    A[p, k], A[q, k] = c * a - s * b, s * a + c * b
+                for k in range(n):
+                    a, b = V[k, p], V[k, q]
+                    V[k, p], V[k, q] = c * a - s * b, s * a + c * b
+    w = np.empty(n)
+    for i in range(n):
+        w[i] = A[i, i]
+    return w, V
+
+
+@njit(cache=True)
+def least_norm_solve(S: np.ndarray, r: np.ndarray, tol: float) -> np.ndarray:
+    """S^+ r for a symmetric positive semidefinite S, its eigenvalues under tol times the
+    largest taken as zero: the least-norm least-squares solution of S x = r."""
+    w, V = symmetric_eigen(S)
+    top = np.max(w) if len(w) else 0.0
+    c = tmv(V, r)
+    for i in range(len(c)):
+        c[i] = c[i] / w[i] if w[i] > tol * top else 0.0
+    return mv(V, c)
 
 
 @njit(cache=True, fastmath=FAST)

@@ -72,6 +72,7 @@ from wbqp.kernels.linalg import (
     gram,
     gram_cholesky,
     gram_damping,
+    least_norm_solve,
     mv,
     nullspace_qr,
     singular_damping,
@@ -642,8 +643,8 @@ def _held_multipliers(
         Yt[h] = _forward(L0, rows0, A[rows0[:s], held[h]])
     P = np.eye(len(held)) - gram(Yt)
     Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal equations;
-    F, ok = _cholesky(P, 0.0)  # else their least-norm solution)
-    return side[held] * (_solve(F, Pg) if ok else np.linalg.lstsq(P, Pg)[0]), tol
+    F, ok = _cholesky(P, 0.0)  # else their least-norm solution, as unclear as the pivots
+    return side[held] * (_solve(F, Pg) if ok else least_norm_solve(P, Pg, PIVOT_TOL)), tol
 
 
 @njit(cache=True)
