@@ -88,6 +88,7 @@ PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: us
 JUMP_TOL = 1e-10  # a jump's change of the rows above, relative to their largest value
 BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
 JUMP_TRIES = 3  # a jump's points tried, each with the rates the one before crossed held
+Stage = tuple[int, int, int, int, int]  # `_stage`'s (s, e, c, r, norm)
 
 
 @njit(cache=True)
@@ -349,24 +350,25 @@ def _conditioned(G: np.ndarray, n: int) -> bool:
 
 @njit(cache=True)
 def _back_substitute(L: np.ndarray, rows: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """nu with L_P^T nu = c, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(c)."""
-    nu = c.copy()
+    """nu with L_P^T nu = c, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(c):
+    c itself, overwritten (every caller passes a temporary)."""
     for i in range(len(c) - 1, -1, -1):  # (by L's rows: each nu[i] found, taken from those
-        nu[i] /= L[rows[i], i]  # before it, which reads L_P row by row as it is stored)
+        c[i] /= L[rows[i], i]  # before it, which reads L_P row by row as it is stored)
         for j in range(i):
-            nu[j] -= L[rows[i], j] * nu[i]
-    return nu
+            c[j] -= L[rows[i], j] * c[i]
+    return c
 
 
 @njit(cache=True)
 def _forward(L: np.ndarray, rows: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """y with L_P y = z, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(z)."""
-    y = z.copy()
+    """y with L_P y = z, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(z): z
+    itself, overwritten (every caller passes a temporary)."""
     for i in range(len(z)):
+        t = z[i]
         for j in range(i):
-            y[i] -= L[rows[i], j] * y[j]
-        y[i] /= L[rows[i], i]
-    return y
+            t -= L[rows[i], j] * z[j]
+        z[i] = t / L[rows[i], i]
+    return z
 
 
 @njit(cache=True)
@@ -374,21 +376,23 @@ def _coordinates(
     AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int
 ) -> np.ndarray:
     """(Q^T v)[:t] = L_P^-1 A_F[rows[:t]] v, for A_F = L Q^T (t at most the pivots)."""
-    z = np.zeros(t)
+    z = np.empty(t)
     for i in range(t):
+        total = 0.0
         for h in range(len(v)):
-            z[i] += AF[rows[i], h] * v[h]
+            total += AF[rows[i], h] * v[h]
+        z[i] = total
     return _forward(L, rows, z)
 
 
 @njit(cache=True)
 def _along(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, w: np.ndarray, t0: int) -> np.ndarray:
     """Q[:, t0:t1] w = A_F[rows[:t1]]^T L_P^-T (0, w), t1 = t0 + len(w)."""
-    u = np.zeros(t0 + len(w))
-    u[t0:] = w
-    nu = _back_substitute(L, rows, u)
+    nu = np.zeros(t0 + len(w))
+    nu[t0:] = w
+    _back_substitute(L, rows, nu)
     p = np.zeros(AF.shape[1])
-    for i in range(len(u)):
+    for i in range(len(nu)):
         for h in range(len(p)):
             p[h] += nu[i] * AF[rows[i], h]
     return p
@@ -478,7 +482,7 @@ def _direction(
     rows: np.ndarray,
     free: np.ndarray,
     x: np.ndarray,
-    stage: np.ndarray,
+    stage: Stage,
     lam2: float,
     target: np.ndarray,
     anchor: np.ndarray,
@@ -487,7 +491,7 @@ def _direction(
     D = Q[:, c:], damped by lam2 towards `anchor`, for `stage` = (s, e, c, r, norm): the
     level's rows s:e, its r pivots from c, and norm = 1 for min ||x - target||^2 (A = I);
     and whether it is well defined (else part 2 decides)."""
-    s, e, c, r, norm = stage[0], stage[1], stage[2], stage[3], stage[4]
+    s, e, c, r, norm = stage
     if norm:
         return _off(AF, L, rows, (target - x)[free], c), True
     if lam2 == 0.0 and r == e - s:  # a pivot each row: met, by substitution
@@ -510,14 +514,18 @@ def _direction(
 
 
 @njit(cache=True)
-def _stage(rows: np.ndarray, spans: np.ndarray, k: int, anchoring: bool, m: int) -> np.ndarray:
+def _stage(rows: np.ndarray, spans: np.ndarray, k: int, anchoring: bool, m: int) -> Stage:
     """`_direction`'s (s, e, c, r, norm) of level k (k = len(spans): the posture level), or
-    of its anchor, on `gram_cholesky`'s pivot rows."""
-    first, count = _pivots(rows, spans)
+    of its anchor, on `gram_cholesky`'s pivot rows (those of a level after those above)."""
     s, e = (spans[k, 0], spans[k, 1]) if k < len(spans) else (m, m)
+    c = r = 0  # the pivots above level k, and its own
+    for row in rows:
+        if row < s:
+            c += 1
+        elif row < e:
+            r += 1
     norm = anchoring or k == len(spans)
-    r = 0 if anchoring else count[k]
-    return np.array([s, e, first[k], r, 1 if norm else 0])
+    return s, e, c, 0 if anchoring else r, 1 if norm else 0
 
 
 @njit(cache=True)
@@ -606,7 +614,7 @@ def _held_multipliers(
     held: np.ndarray,
     side: np.ndarray,
     x: np.ndarray,
-    stage: np.ndarray,
+    stage: Stage,
     lam2: float,
     target: np.ndarray,
     anchor: np.ndarray,
@@ -616,7 +624,7 @@ def _held_multipliers(
     every row above has a pivot (c = s), nu solves L_P^T nu = (Q^T g_F)[:s]; else the
     multipliers are part 2's, P_WW mu = (P g)_W with P = Z_k Z_k^T the projection on what
     A[:s] leaves free, from all the columns' factor L0 (pivot rows rows0)."""
-    s, e, c, norm = stage[0], stage[1], stage[2], stage[4]
+    s, e, c, _, norm = stage
     if norm:
         g = x - target
         error = g[:0]
