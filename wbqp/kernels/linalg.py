@@ -306,6 +306,19 @@ def mv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return y
 
 
+@njit(cache=True, fastmath=FAST)
+def mv_rows(A: np.ndarray, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A[rows] @ x, without the copy of those rows."""
+    k = A.shape[1]
+    y = np.zeros(len(rows))
+    for i in range(len(rows)):
+        t = 0.0
+        for h in range(k):
+            t += A[rows[i], h] * x[h]
+        y[i] = t
+    return y
+
+
 GRAM_BLAS = 300_000  # `gram`'s multiply-adds above which BLAS is used (slower at 64 x 70)
 
 

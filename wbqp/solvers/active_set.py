@@ -74,6 +74,7 @@ from wbqp.kernels.linalg import (
     gram_damping,
     least_norm_solve,
     mv,
+    mv_rows,
     nullspace_qr,
     singular_damping,
     tmv,
@@ -401,7 +402,9 @@ def _along(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, w: np.ndarray, t0: i
 @njit(cache=True)
 def _off(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int) -> np.ndarray:
     """v less its part on Q[:, :t]: its projection on what the first t pivots leave free."""
-    off: np.ndarray = v - _along(AF, L, rows, _coordinates(AF, L, rows, v, t), 0)
+    off = _along(AF, L, rows, _coordinates(AF, L, rows, v, t), 0)
+    for h in range(len(v)):
+        off[h] = v[h] - off[h]
     return off
 
 
@@ -418,6 +421,15 @@ def _split(A: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
         else:
             held[h], h = i, h + 1
     return free, held, columns(A, free, f)
+
+
+@njit(cache=True)
+def _difference(u: np.ndarray, v: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """(u - v)[free]."""
+    d = np.empty(len(free))
+    for h in range(len(free)):
+        d[h] = u[free[h]] - v[free[h]]
+    return d
 
 
 @njit(cache=True)
@@ -493,23 +505,31 @@ def _direction(
     and whether it is well defined (else part 2 decides)."""
     s, e, c, r, norm = stage
     if norm:
-        return _off(AF, L, rows, (target - x)[free], c), True
+        return _off(AF, L, rows, _difference(target, x, free), c), True
     if lam2 == 0.0 and r == e - s:  # a pivot each row: met, by substitution
-        z = b[rows[c : c + r]] - mv(A[rows[c : c + r]], x)
+        z = mv_rows(A, rows[c : c + r], x)
+        for i in range(r):
+            z[i] = b[rows[c + i]] - z[i]
         return _along(AF, L, rows, _forward(L[:, c:], rows[c:], z), c), True
-    residual = b[s:e] - mv(A[s:e], x)
+    residual = mv(A[s:e], x)
+    for i in range(e - s):
+        residual[i] = b[s + i] - residual[i]
     Mt = np.ascontiguousarray(L[s:e, c : c + r].T)
     rhs = mv(Mt, residual)
-    drift = (x - anchor)[free]
+    drift = _difference(x, anchor, free)
     y = _coordinates(AF, L, rows, drift, c + r) if lam2 > 0.0 else drift[:0]
     if lam2 > 0.0:
-        rhs -= lam2 * y[c:]
+        for i in range(r):
+            rhs[i] -= lam2 * y[c + i]
     F, ok = _cholesky(gram(Mt), lam2)
     if not ok:
         return drift, False
     if lam2 > 0.0:  # where the level does not reach: back to the anchor
         y[c:] += _solve(F, rhs)  # p = Q[:, c:c+r] z - (drift's part off Q[:, :c+r])
-        return _along(AF, L, rows, y, 0) - drift, True
+        p = _along(AF, L, rows, y, 0)
+        for h in range(len(p)):
+            p[h] -= drift[h]
+        return p, True
     return _along(AF, L, rows, _solve(F, rhs), c), True
 
 
@@ -579,16 +599,21 @@ def _jump(
             x_new[i] = lb[i] if new[i] < 0 else ub[i]
         stage = _stage(rows, spans, k, anchoring, A.shape[0])
         c = stage[2]
-        x_new[free] += _along(AF, L, rows, _forward(L, rows, mv(A[rows[:c]], x - x_new)), 0)
+        back = _along(AF, L, rows, _forward(L, rows, mv_rows(A, rows[:c], x - x_new)), 0)
+        for h in range(len(free)):
+            x_new[free[h]] += back[h]
         if c < len(free):
             p, ok = _direction(A, b, AF, L, rows, free, x_new, stage, lam2, target, anchor)
             if not ok:
                 return refused
-            x_new[free] += p
-        if s and np.max(np.abs(mv(A[:s], x_new) - above)) > JUMP_TOL * (
-            1.0 + np.max(np.abs(above))
-        ):
-            return refused
+            for h in range(len(free)):
+                x_new[free[h]] += p[h]
+        if s:
+            now, most, moved = mv(A[:s], x_new), 0.0, 0.0
+            for i in range(s):
+                most, moved = max(most, abs(above[i])), max(moved, abs(now[i] - above[i]))
+            if moved > JUMP_TOL * (1.0 + most):
+                return refused
         within = True
         for i in free:
             if x_new[i] < lb[i] - BOUND_TOL or x_new[i] > ub[i] + BOUND_TOL:
@@ -629,10 +654,13 @@ def _held_multipliers(
         g = x - target
         error = g[:0]
     else:
-        error = mv(A[s:e], x) - b[s:e]
+        error = mv(A[s:e], x)
+        for i in range(e - s):
+            error[i] -= b[s + i]
         g = tmv(A[s:e], error)
         if lam2 > 0.0:
-            g += lam2 * (x - anchor)
+            for h in range(len(g)):
+                g[h] += lam2 * (x[h] - anchor[h])
     tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
     if c == s:
         if norm:
@@ -640,7 +668,7 @@ def _held_multipliers(
         else:
             q = tmv(L[s:e, :s], error)
             if lam2 > 0.0:
-                q += lam2 * _coordinates(AF, L, rows, (x - anchor)[free], s)
+                q += lam2 * _coordinates(AF, L, rows, _difference(x, anchor, free), s)
         nu = _back_substitute(L, rows, q)
         for i in held:
             for j in range(s):
