@@ -453,6 +453,24 @@ def _with_held(GF: np.ndarray, A: np.ndarray, held: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """np.all(a == b) for two sides, without the array of comparisons."""
+    for i in range(len(a)):  # noqa: SIM110 (numba compiles no generator expression)
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _all(decided: np.ndarray, held: np.ndarray) -> bool:
+    """np.all(decided[held]), without the copy."""
+    for i in held:  # noqa: SIM110 (numba compiles no generator expression)
+        if not decided[i]:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _factor_at(
     A: np.ndarray, side: np.ndarray, spans: np.ndarray, made: list[Any]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -461,7 +479,7 @@ def _factor_at(
     that guesses one already seen (the W the tick started on, or none held), factors it
     once."""
     for entry in made:
-        if np.all(entry[0] == side):
+        if _same(entry[0], side):
             return entry[1], entry[2], entry[3], entry[4], entry[5], entry[6]
     free, held, AF, L, rows, rank = _factor(A, side, spans)
     made.append((side.copy(), free, held, AF, L, rows, rank))
@@ -549,6 +567,17 @@ def _stage(rows: np.ndarray, spans: np.ndarray, k: int, anchoring: bool, m: int)
 
 
 @njit(cache=True)
+def _unfactored(
+    x: np.ndarray, side: np.ndarray
+) -> tuple[
+    bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int
+]:
+    """`_jump`'s answer where it makes no factor."""
+    none = np.zeros(0, dtype=np.int64)
+    return False, x, side, none, none, np.zeros((0, 0)), np.zeros((0, 0)), none, -1
+
+
+@njit(cache=True)
 def _jump(
     A: np.ndarray,
     b: np.ndarray,
@@ -580,16 +609,17 @@ def _jump(
     fewer than c rates free is refused before its factor: F lies within its free rates and
     the rates it moves onto a bound, so those moves span a direction of the rows above that
     its free rates cannot, and the rows cannot come back unless the moves cancel along it."""
-    none = np.zeros(0, dtype=np.int64)
-    unfactored = (False, x, side, none, none, np.zeros((0, 0)), np.zeros((0, 0)), none, -1)
-    new = np.where(decided | (lb >= ub), side, guess)
-    if np.all(new == side):
-        return unfactored
+    new = guess.copy()
+    for i in range(len(new)):
+        if decided[i] or lb[i] >= ub[i]:
+            new[i] = side[i]
+    if _same(new, side):
+        return _unfactored(x, side)
     s = spans[k, 0] if k < len(spans) else A.shape[0]  # the stage's rows above: [:s]
     above = mv(A[:s], x)
     for _ in range(JUMP_TRIES):
-        if np.sum(new == 0) < c:
-            return unfactored
+        if len(new) - np.count_nonzero(new) < c:
+            return _unfactored(x, side)
         free, held, AF, L, rows, rank = _factor_at(A, new, spans, made)
         refused = (False, x, side, free, held, AF, L, rows, rank)
         if rank < 0:
@@ -624,6 +654,14 @@ def _jump(
                 x_new[i] = min(max(x_new[i], lb[i]), ub[i])
             return True, x_new, new, free, held, AF, L, rows, rank
     return refused
+
+
+@njit(cache=True)
+def _signed(side: np.ndarray, held: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """side[held] * mu, in place in mu: each multiplier signed so that over tol is wrong."""
+    for j in range(len(held)):
+        mu[j] *= side[held[j]]
+    return mu
 
 
 @njit(cache=True)
@@ -673,14 +711,14 @@ def _held_multipliers(
         for i in held:
             for j in range(s):
                 g[i] -= A[rows[j], i] * nu[j]
-        return side[held] * g[held], tol
+        return _signed(side, held, g[held]), tol
     Yt = np.empty((len(held), s))  # (L0_P^-1 A[:s, W])^T, a column at a time: P_WW = I - Y^T Y
     for h in range(len(held)):
         Yt[h] = _forward(L0, rows0, A[rows0[:s], held[h]])
     P = np.eye(len(held)) - gram(Yt)
     Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal equations;
     F, ok = _cholesky(P, 0.0)  # else their least-norm solution, as unclear as the pivots
-    return side[held] * (_solve(F, Pg) if ok else least_norm_solve(P, Pg, PIVOT_TOL)), tol
+    return _signed(side, held, _solve(F, Pg) if ok else least_norm_solve(P, Pg, PIVOT_TOL)), tol
 
 
 @njit(cache=True)
@@ -802,7 +840,7 @@ def _gram_search(
                     side[block] = to
                     x[block] = lb[block] if to < 0 else ub[block]
             if block < 0:  # step 3: the multipliers at the optimum on D
-                if np.all(decided[held]):
+                if _all(decided, held):
                     settled = True
                     break
                 unique = c == s  # every row above has a pivot: nu from the triangle
