@@ -496,7 +496,7 @@ def _unheld(
         np.zeros(n, dtype=np.int64),
         np.arange(n),
         np.zeros(0, dtype=np.int64),
-        columns(A, np.arange(n), n),
+        np.ascontiguousarray(A),  # (A_F is A: no copy)
         L0,
         rows0,
         rank0,
@@ -699,24 +699,39 @@ def _held_multipliers(
         if lam2 > 0.0:
             for h in range(len(g)):
                 g[h] += lam2 * (x[h] - anchor[h])
-    tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
+    most = 0.0
+    for h in range(len(g)):
+        most = max(most, abs(g[h]))
+    tol = MULTIPLIER_TOL * (1.0 + most)
     if c == s:
         if norm:
             q = _coordinates(AF, L, rows, g[free], s)
         else:
             q = tmv(L[s:e, :s], error)
             if lam2 > 0.0:
-                q += lam2 * _coordinates(AF, L, rows, _difference(x, anchor, free), s)
+                drift = _coordinates(AF, L, rows, _difference(x, anchor, free), s)
+                for j in range(s):
+                    q[j] += lam2 * drift[j]
         nu = _back_substitute(L, rows, q)
-        for i in held:
+        mu = np.empty(len(held))
+        for h in range(len(held)):
+            t = g[held[h]]
             for j in range(s):
-                g[i] -= A[rows[j], i] * nu[j]
-        return _signed(side, held, g[held]), tol
+                t -= A[rows[j], held[h]] * nu[j]
+            mu[h] = t
+        return _signed(side, held, mu), tol
     Yt = np.empty((len(held), s))  # (L0_P^-1 A[:s, W])^T, a column at a time: P_WW = I - Y^T Y
     for h in range(len(held)):
-        Yt[h] = _forward(L0, rows0, A[rows0[:s], held[h]])
-    P = np.eye(len(held)) - gram(Yt)
-    Pg = g[held] - mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal equations;
+        for j in range(s):
+            Yt[h, j] = A[rows0[j], held[h]]
+        _forward(L0, rows0, Yt[h])
+    P = gram(Yt)
+    for i in range(len(held)):
+        for j in range(len(held)):
+            P[i, j] = (1.0 if i == j else 0.0) - P[i, j]
+    Pg = mv(Yt, _coordinates(A, L0, rows0, g, s))  # (part 2's normal equations;
+    for h in range(len(held)):
+        Pg[h] = g[held[h]] - Pg[h]
     F, ok = _cholesky(P, 0.0)  # else their least-norm solution, as unclear as the pivots
     return _signed(side, held, _solve(F, Pg) if ok else least_norm_solve(P, Pg, PIVOT_TOL)), tol
 
