@@ -67,7 +67,7 @@ from numba import njit
 from wbqp.kernels.linalg import (
     SIGMA2,
     cholesky_into,
-    cholesky_solve,
+    cholesky_solve_into,
     columns,
     gram,
     gram_cholesky,
@@ -110,8 +110,10 @@ def _cholesky(G: np.ndarray, shift: float) -> tuple[np.ndarray, bool]:
 
 @njit(cache=True)
 def _solve(L: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """(L L^T)^-1 rhs for a vector rhs."""
-    return cholesky_solve(L, rhs.reshape(-1, 1))[:, 0]
+    """(L L^T)^-1 rhs for a vector rhs: rhs itself, overwritten (every caller passes a
+    temporary)."""
+    cholesky_solve_into(L, rhs.reshape(-1, 1))
+    return rhs
 
 
 @njit(cache=True)
@@ -412,7 +414,7 @@ def _off(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int)
 def _split(A: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The free rates F, the held ones, and A_F = A[:, F]."""
     n = len(side)
-    f = np.sum(side == 0)
+    f = n - int(np.count_nonzero(side))
     free, held = np.empty(f, dtype=np.int64), np.empty(n - f, dtype=np.int64)
     a = h = 0
     for i in range(n):
