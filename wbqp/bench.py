@@ -72,18 +72,10 @@ class RecordingQpSolver(QpSolver):
         super().__init__(robot, **options)
         self.calls: list[BoundTick] = []
 
-    def search(
-        self,
-        A: FloatArray,
-        b: FloatArray,
-        ends: IntArray,
-        x_posture: FloatArray,
-        lb: FloatArray,
-        ub: FloatArray,
-    ) -> tuple[FloatArray, bool]:
-        problem = (A.copy(), b.copy(), ends.copy(), x_posture.copy(), lb.copy(), ub.copy())
-        self.calls.append((problem, self.trail.copy()))
-        return super().search(A, b, ends, x_posture, lb, ub)
+    def search(self, *problem: Any) -> tuple[FloatArray, bool]:
+        copies: Any = tuple(array.copy() for array in problem)  # (A, b, ends, x_posture, lb, ub)
+        self.calls.append((copies, self.trail.copy()))
+        return super().search(*problem)
 
 
 def bound_ticks(path: Path, acceleration: float = 0.0, braking: float = 20.0) -> list[BoundTick]:

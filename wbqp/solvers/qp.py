@@ -197,6 +197,7 @@ class QpSolver:
         x_posture: FloatArray,
         lb: FloatArray,
         ub: FloatArray,
+        /,
     ) -> tuple[FloatArray, bool]:
         """The active set (`bounded_hierarchy`) warm-started from the trail, which it
         replaces: the joint rates, and whether it settled."""
