@@ -7,7 +7,8 @@ its own loop on the same references: per tick, its targets are set, `solve(True)
 needs and nothing else. Medians and 95th percentiles are over the ticks after a warm-up,
 repeated `repeats` times (the best repeat is kept, the others absorb the machine's noise).
 The QP's ticks are also split by whether a bound is active, and `each_tick_best` holds the
-same split of each tick's best time over the repeats: the solver's own tail.
+same split of each tick's best time over TAIL_REPEATS runs (the repeats and more of the QP
+alone): the solver's own tail.
 Every timed run is checked afterwards: no limit crossed, support feet in place, no failure.
 `loop` is the whole per-tick cost of a `Controller.step` loop on the task file, as a user's
 loop pays it: the references, the ZMP estimate and the argument checks included.
@@ -40,6 +41,7 @@ from wbqp.types import FEET, HANDS, LIMBS, FloatArray, IntArray
 
 ROOT = Path(__file__).resolve().parent.parent
 WARMUP = 20  # ticks left out of the statistics
+TAIL_REPEATS = 9  # the QP's runs of a stack behind `each_tick_best` (the interleaved ones too)
 
 
 @dataclass(frozen=True)
@@ -369,6 +371,9 @@ def bench(
                 _note(out, stack.name, solver, problems)
             runs["floor"].append(time_floor(robot, robot.q_nominal, 2000 if not quick else 300))
         row = {solver: best(results) for solver, results in runs.items()}
+        for r in range(len(qp_runs), 1 if quick else TAIL_REPEATS):  # the tail's other runs
+            say(f"{stack.name}: qp, for each tick's best ({r + 1}/{TAIL_REPEATS})")
+            qp_runs.append(run_timed(task, robot, "qp"))
         steady = each_tick_best(qp_runs)
         if steady is None:
             _note(out, stack.name, "qp", ["the repeats held different bounds: no each_tick_best"])

@@ -539,7 +539,7 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
         parts = [(row["qp"][part], part.replace("_", "-")) for part in PARTS]
         if "each_tick_best" in row["qp"]:
             steady = row["qp"]["each_tick_best"]["all"]
-            parts.append((steady, "all, each tick's best of the repeats,"))
+            parts.append((steady, "all, each tick's best of the QP's runs,"))
         for figures, name in parts:
             if figures["ticks"]:
                 ratio = figures["tick_us_p99"] / figures["tick_us_median"]
