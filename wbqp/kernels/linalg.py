@@ -479,17 +479,19 @@ def gram_cholesky(G: np.ndarray, f: int, spans: np.ndarray) -> tuple[np.ndarray,
     rank = 0
     for k in range(len(spans)):
         while rank < f:
-            best, most = -1, -1.0
-            for j in range(spans[k, 0], spans[k, 1]):
+            best, left, whole = -1, -1.0, 1.0  # the best row's share, left / whole, compared
+            for j in range(spans[k, 0], spans[k, 1]):  # by products (no division per row)
                 if not pivoted[j]:
-                    share = remaining[j] / G[j, j] if G[j, j] > 0.0 else 0.0
-                    if share > most:
-                        best, most = j, share
+                    num, den = (remaining[j], G[j, j]) if G[j, j] > 0.0 else (0.0, 1.0)
+                    if num * whole > left * den:
+                        best, left, whole = j, num, den
+            most = left / whole
             if best < 0 or most <= GRAM_ZERO_TOL:
                 break
             if most <= GRAM_PIVOT_TOL:
                 return L, rows, -1
             d = np.sqrt(remaining[best])
+            inverse = 1.0 / d
             L[best, rank] = d
             pivoted[best] = True
             rows[rank] = best
@@ -498,7 +500,7 @@ def gram_cholesky(G: np.ndarray, f: int, spans: np.ndarray) -> tuple[np.ndarray,
                     t = G[i, best]
                     for c in range(rank):
                         t -= L[i, c] * L[best, c]
-                    L[i, rank] = t / d
+                    L[i, rank] = t * inverse
                     remaining[i] -= L[i, rank] * L[i, rank]
             rank += 1
     return L, rows[:rank].copy(), rank
