@@ -804,29 +804,13 @@ def _gram_search(
         else:
             lam2 = 0.0
         settled = False
+        fixed = (A, b, spans, k, anchoring, lam2, target, anchor)  # `_jump`'s, for this stage
         guessing = len(warm) == stages  # try the previous tick's W at the stage's end instead
         if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
             guessing = False  # is unique (so is its W, but for degeneracy), else at the
             c = _stage(rows, spans, k, anchoring, m)[2] if rank >= 0 else 0  # stage's first
             guess = warm[row]  # change of W; c: the pivots above, for `_jump`'s shortcut
-            jump = _jump(
-                A,
-                b,
-                spans,
-                k,
-                anchoring,
-                lam2,
-                target,
-                anchor,
-                x,
-                side,
-                decided,
-                lb,
-                ub,
-                guess,
-                c,
-                made,
-            )
+            jump = _jump(*fixed, x, side, decided, lb, ub, guess, c, made)
             if jump[0]:
                 x, side, free, held, AF, L, rows, rank = jump[1:]
         for _ in range(MAX_ITERATIONS):
@@ -887,24 +871,8 @@ def _gram_search(
                     break
             if guessing:
                 guessing = False
-                jump = _jump(
-                    A,
-                    b,
-                    spans,
-                    k,
-                    anchoring,
-                    lam2,
-                    target,
-                    anchor,
-                    x,
-                    side,
-                    decided,
-                    lb,
-                    ub,
-                    warm[row],
-                    c - 1 if block >= 0 else c,  # (a rate joined W: the rank fell by one at most)
-                    made,
-                )
+                fewer = c - 1 if block >= 0 else c  # (a rate joined W: rank down 1 at most)
+                jump = _jump(*fixed, x, side, decided, lb, ub, warm[row], fewer, made)
                 if jump[0]:
                     x, side, free, held, AF, L, rows, rank = jump[1:]
                     continue
