@@ -356,9 +356,11 @@ def _back_substitute(L: np.ndarray, rows: np.ndarray, c: np.ndarray) -> np.ndarr
     """nu with L_P^T nu = c, L_P[i, j] = L[rows[i], j] (lower triangular), i, j < len(c):
     c itself, overwritten (every caller passes a temporary)."""
     for i in range(len(c) - 1, -1, -1):  # (by L's rows: each nu[i] found, taken from those
-        c[i] /= L[rows[i], i]  # before it, which reads L_P row by row as it is stored)
+        nu = c[i] / L[rows[i], i]  # before it, which reads L_P row by row as it is stored;
+        c[i] = nu  # nu held apart from c, so that the loop below is one of vector operations)
+        row = rows[i]
         for j in range(i):
-            c[j] -= L[rows[i], j] * c[i]
+            c[j] -= L[row, j] * nu
     return c
 
 
@@ -396,8 +398,9 @@ def _along(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, w: np.ndarray, t0: i
     _back_substitute(L, rows, nu)
     p = np.zeros(AF.shape[1])
     for i in range(len(nu)):
+        a, row = nu[i], rows[i]  # (apart from p: the loop below is one of vector operations)
         for h in range(len(p)):
-            p[h] += nu[i] * AF[rows[i], h]
+            p[h] += a * AF[row, h]
     return p
 
 
