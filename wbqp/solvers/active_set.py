@@ -49,12 +49,13 @@ above kept at what they achieve) at the stage's start where its optimum is uniqu
 anchor, a damped level, the posture level), else where the stage would first change W (a
 bound joins or leaves; where a level has freedom left, the W it ends with depends on the
 path). Where that point is within the bounds (after at most JUMP_TRIES tries, each
-holding the rates the one before crossed), the search goes on from it; else from where it
-was. One jump replaces the bound-by-bound steps of a stage whose active set moved little
-since the previous tick (on acceleration windows, 17 factors a tick -> 3). An anchor the
-previous tick did not need (its level was not damped) is guessed with no rate held: the
-least-norm point is seldom on a bound (on the hands out of reach, 420 -> 413 factors
-over its 240 ticks; 10 -> 6 on the tick where the damping starts).
+holding the rates the one before crossed), the search goes on from it, at step 3 (it is
+the stage's optimum on D: step 1 there is nil); else from where it was. One jump replaces
+the bound-by-bound steps of a stage whose active set moved little since the previous tick
+(on acceleration windows, 17 factors a tick -> 3). An anchor the previous tick did not
+need (its level was not damped) is guessed with no rate held: the least-norm point is
+seldom on a bound (on the hands out of reach, 420 -> 413 factors over its 240 ticks;
+10 -> 6 on the tick where the damping starts).
 """
 
 from __future__ import annotations
@@ -808,6 +809,7 @@ def _gram_search(
             lam2 = 0.0
         settled = False
         fixed = (A, b, spans, k, anchoring, lam2, target, anchor)  # `_jump`'s, for this stage
+        landed = False  # x is the stage's optimum on D (a jump's point): step 1 is nil
         guessing = len(warm) == stages  # try the previous tick's W at the stage's end instead
         if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
             guessing = False  # is unique (so is its W, but for degeneracy), else at the
@@ -816,13 +818,14 @@ def _gram_search(
             jump = _jump(*fixed, x, side, decided, lb, ub, guess, c, made)
             if jump[0]:
                 x, side, free, held, AF, L, rows, rank = jump[1:]
+                landed = True
         for _ in range(MAX_ITERATIONS):
             if rank < 0:
                 return x, side, UNSURE
             f = len(free)
             stage = _stage(rows, spans, k, anchoring, m)
             c, block = stage[2], -1  # (block: the free rate the step stops on)
-            if c < f:  # step 1 in D = Q[:, c:], damped towards the anchor
+            if c < f and not landed:  # step 1 in D = Q[:, c:], damped towards the anchor
                 p, ok = _direction(A, b, AF, L, rows, free, x, stage, lam2, target, anchor)
                 if not ok:
                     return x, side, UNSURE
@@ -843,6 +846,7 @@ def _gram_search(
                 if block >= 0:
                     side[block] = to
                     x[block] = lb[block] if to < 0 else ub[block]
+            landed = False
             if block < 0:  # step 3: the multipliers at the optimum on D
                 if _all(decided, held):
                     settled = True
@@ -878,6 +882,7 @@ def _gram_search(
                 jump = _jump(*fixed, x, side, decided, lb, ub, warm[row], fewer, made)
                 if jump[0]:
                     x, side, free, held, AF, L, rows, rank = jump[1:]
+                    landed = True
                     continue
             free, held, AF, L, rows, rank = _factor_at(A, side, spans, made)
         if not settled:
