@@ -19,6 +19,7 @@ from wbqp.solvers.active_set import (
     _jump,
     _spans,
     _stage,
+    _start,
     _unheld,
     bounded_hierarchy,
     cold_start,
@@ -165,6 +166,40 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
             warmed += 1
             damped += any(Reference().solve(problem)[2])
     assert warmed > 3 and (damped > 0 or name == "deep_squat")
+
+
+def test_the_search_starts_inside_a_window_that_excludes_0() -> None:
+    """`_start`: a rate the warm start holds starts on that bound; another at 0 where its
+    bounds allow, else midway between them and free (an acceleration window); a fixed
+    rate (lb = ub) on its bound."""
+    lb = np.array([-1.0, 0.2, -0.9, -1.0, 0.5, -0.3, 0.0])
+    ub = np.array([1.0, 0.6, -0.1, 1.0, 0.5, -0.3, 1.0])
+    warm = np.array([1, 0, 0, -1, 0, 0, 0])
+    x, side = _start(lb, ub, warm)
+    np.testing.assert_array_equal(x, [1.0, 0.4, -0.5, -1.0, 0.5, -0.3, 0.0])
+    np.testing.assert_array_equal(side, [1, 0, 0, -1, -1, 1, 0])
+    x, side = _start(lb, ub, np.zeros(0, dtype=np.int64))
+    np.testing.assert_array_equal(x, [0.0, 0.4, -0.5, 0.0, 0.5, -0.3, 0.0])
+    np.testing.assert_array_equal(side, [0, 0, 0, 0, -1, 1, 0])
+
+
+def test_acceleration_windows_stay_in_the_gram_search() -> None:
+    """The hands out of reach with limits.acceleration 20 and braking 2 rad/s^2 (the limits
+    that keep the ZMP on p_d): most rates' windows exclude 0 there. Started inside them,
+    not on their bounds (where the contacts' levels lose rank on the free rates), every
+    call settles in the Gram search, none left to part 2's SVDs; every third equals the
+    cascade."""
+    calls = bound_ticks(TASKS / "hands_out_of_reach.yaml", 20.0, 2.0)
+    excluding = 0
+    for j, (problem, warm) in enumerate(calls):
+        A, b, ends, xp, lb, ub = problem
+        excluding += int(np.sum((lb > 0.0) | (ub < 0.0)))
+        trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
+        x, _, status = _gram_search(A, b, _spans(ends), xp, lb, ub, warm, trail)
+        assert status == SETTLED
+        if j % 3 == 0:
+            assert_equal_to_the_cascade(problem, np.clip(x, lb, ub))
+    assert len(calls) > 200 and excluding > 5 * len(calls)
 
 
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])

@@ -43,7 +43,9 @@ least-norm level, A = I and b = 0, before the damped one; `QpSolver._cascade` so
 for it), or x = 0 for the first level. So the result does not depend on where the
 search starts, and a warm start changes only how many steps it takes. The warm start is
 the previous tick's trail, W at the end of each stage (a level, or its anchor): the search
-starts on the bounds the previous tick's solution held, and it tries the W a stage ended
+starts on the bounds the previous tick's solution held (the other rates at 0, or inside
+a window that excludes 0, as acceleration limits make: on its bounds they would hold
+rates the previous tick did not), and it tries the W a stage ended
 with on the previous tick (`_jump`: the stage's optimum with those rates held, the levels
 above kept at what they achieve) at the stage's start where its optimum is unique (an
 anchor, a damped level, the posture level), else where the stage would first change W (a
@@ -265,20 +267,25 @@ def _spans(ends: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _start(lb: np.ndarray, ub: np.ndarray, warm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The searches' first point: each rate at 0, or its nearest bound, or the bound `warm`
-    (when given) holds it on; and the side of each."""
+    """The searches' first point: each rate on the bound `warm` (when given) holds it on,
+    else at 0 where its bounds allow, else midway between them, free (a window that
+    excludes 0, as acceleration limits make, holds no rate that the warm start does not);
+    a fixed rate (lb = ub) on its bound; and the side of each."""
     n = len(lb)
     x = np.zeros(n)
     side = np.zeros(n, dtype=np.int64)
     for i in range(n):
-        x[i] = min(max(0.0, lb[i]), ub[i])
         if len(warm) == n and warm[i] != 0 and lb[i] < ub[i]:
             side[i] = warm[i]
             x[i] = lb[i] if warm[i] < 0 else ub[i]
-        elif x[i] == lb[i] and lb[i] > 0.0:
-            side[i] = -1
-        elif x[i] == ub[i] and ub[i] < 0.0:
-            side[i] = 1
+        elif lb[i] < ub[i] and (lb[i] > 0.0 or ub[i] < 0.0):
+            x[i] = 0.5 * (lb[i] + ub[i])
+        else:
+            x[i] = min(max(0.0, lb[i]), ub[i])
+            if lb[i] > 0.0:
+                side[i] = -1
+            elif ub[i] < 0.0:
+                side[i] = 1
     return x, side
 
 
