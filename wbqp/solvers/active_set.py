@@ -91,7 +91,7 @@ MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
 PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: use the SVD
 JUMP_TOL = 1e-10  # a jump's change of the rows above, relative to their largest value
 BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
-JUMP_TRIES = 3  # a jump's points tried, each with the rates the one before crossed held
+JUMP_TRIES = 2  # a jump's points tried, each with the rates the one before crossed held
 Stage = tuple[int, int, int, int, int]  # `_stage`'s (s, e, c, r, norm)
 
 
