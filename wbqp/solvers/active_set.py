@@ -12,13 +12,15 @@ that keep the rates W held on a bound there:
   2. a step that would cross the bound of a free rate is cut there, and that rate joins W;
   3. at the optimum on D, the multipliers mu of the held rates (g = A_<k^T nu + E_W mu, g
      the level's gradient): a held rate whose multiplier has the wrong sign (mu_i < 0 on a
-     lower bound, > 0 on an upper) leaves W, the largest first (in part 1, where D is
-     empty, all of them at once); none: the level is done.
+     lower bound, > 0 on an upper) leaves W, the largest first (in part 1 with those at
+     least RELEASE_SHARE of it, and where D is empty all of them at once); none: the
+     level is done.
 
-Each level's objective falls at every step after at most one jump (below), so the search
-ends; W passes from level to level. A search that exceeds MAX_ITERATIONS steps on a level
-says so (NOT_SETTLED) and the caller runs the cascade on a QP backend instead. D is
-represented in one of two ways:
+Each level's objective falls at every step after at most one jump (below), except steps
+of length 0, each putting back one of several rates that left W together (fewer than
+left), so the search ends; W passes from level to level. A search that
+exceeds MAX_ITERATIONS steps on a level says so (NOT_SETTLED) and the caller runs the
+cascade on a QP backend instead. D is represented in one of two ways:
 
   - part 1, `_gram_search`: the LQ factor L of A's columns of the free rates F,
     A[:, F] = L Q^T, from the Cholesky factor of their Gram matrix A_F A_F^T pivoting
@@ -91,6 +93,7 @@ MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
 PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: use the SVD
 JUMP_TOL = 1e-10  # a jump's change of the rows above, relative to their largest value
 BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
+RELEASE_SHARE = 0.9  # a wrong multiplier at least this share of the worst's leaves with it
 JUMP_TRIES = 2  # a jump's points tried, each with the rates the one before crossed held
 Stage = tuple[int, int, int, int, int]  # `_stage`'s (s, e, c, r, norm)
 
@@ -876,8 +879,10 @@ def _gram_search(
                             side[held[j]] = 0
                         if mu[j] > most:
                             worst, most = held[j], mu[j]
-                if worst >= 0:
-                    side[worst] = 0
+                if worst >= 0:  # it leaves, with those nearly as wrong (a symmetric task's
+                    for j in range(len(held)):  # mirrored joints: one factor, not one each)
+                        if not decided[held[j]] and mu[j] >= RELEASE_SHARE * most:
+                            side[held[j]] = 0
                 else:  # the level's optimum: its strictly held rates stay held below
                     for j in range(len(held)):  # (not where damped: that term leaves A_k x)
                         decided[held[j]] |= unique and lam2 == 0.0 and not norm and mu[j] < -tol
