@@ -52,9 +52,10 @@ with on the previous tick (`_jump`: the stage's optimum with those rates held, t
 above kept at what they achieve) at the stage's start where its optimum is unique (an
 anchor, a damped level, the posture level), else where the stage would first change W (a
 bound joins or leaves; where a level has freedom left, the W it ends with depends on the
-path). Where that point is within the bounds (after at most JUMP_TRIES tries, each
-holding the rates the one before crossed), the search goes on from it, at step 3 (it is
-the stage's optimum on D: step 1 there is nil); else from where it was. One jump replaces
+path), but for a release from that W itself (its optimum on D is x). Where that point is
+within the bounds (after at most JUMP_TRIES tries, each holding the rates the one before
+crossed), the search goes on from it, at step 3 (it is the stage's optimum on D: step 1
+there is nil); else from where it was. One jump replaces
 the bound-by-bound steps of a stage whose active set moved little since the previous tick
 (on acceleration windows, 17 factors a tick -> 3). An anchor the previous tick did not
 need (its level was not damped) is guessed with no rate held: the least-norm point is
@@ -872,6 +873,8 @@ def _gram_search(
                 mu, tol = _held_multipliers(
                     A, b, AF, L, rows, L0, rows0, free, held, side, x, stage, lam2, target, anchor
                 )
+                if guessing and _same(warm[row], side):  # (no jump back to the W a release
+                    guessing = False  # leaves: its optimum on D is x, its multipliers these)
                 worst, most = -1, tol  # the held rate whose multiplier has the most wrong sign
                 for j in range(len(held)):  # leaves; where D is empty every such one does
                     if not decided[held[j]] and mu[j] > tol:
