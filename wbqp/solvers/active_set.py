@@ -18,9 +18,9 @@ that keep the rates W held on a bound there:
 
 Each level's objective falls at every step after at most one jump (below), except steps
 of length 0, each putting back one of several rates that left W together (fewer than
-left), so the search ends; W passes from level to level. A search that
-exceeds MAX_ITERATIONS steps on a level says so (NOT_SETTLED) and the caller runs the
-cascade on a QP backend instead. D is represented in one of two ways:
+left), so the search ends; W passes from level to level. A search that exceeds
+MAX_ITERATIONS steps on a level says so (NOT_SETTLED) and the caller runs the cascade on
+a QP backend instead. D is represented in one of two ways:
 
   - part 1, `_gram_search`: the LQ factor L of A's columns of the free rates F,
     A[:, F] = L Q^T, from the Cholesky factor of their Gram matrix A_F A_F^T pivoting
@@ -47,17 +47,17 @@ search starts, and a warm start changes only how many steps it takes. The warm s
 the previous tick's trail, W at the end of each stage (a level, or its anchor): the search
 starts on the bounds the previous tick's solution held (the other rates at 0, or inside
 a window that excludes 0, as acceleration limits make: on its bounds they would hold
-rates the previous tick did not), and it tries the W a stage ended
-with on the previous tick (`_jump`: the stage's optimum with those rates held, the levels
-above kept at what they achieve) at the stage's start where its optimum is unique (an
-anchor, a damped level, the posture level), else where the stage would first change W (a
-bound joins or leaves; where a level has freedom left, the W it ends with depends on the
-path), but for a release from that W itself (its optimum on D is x). Where that point is
-within the bounds (after at most JUMP_TRIES tries, each holding the rates the one before
-crossed), the search goes on from it, at step 3 (it is the stage's optimum on D: step 1
-there is nil); else from where it was. One jump replaces
-the bound-by-bound steps of a stage whose active set moved little since the previous tick
-(on acceleration windows, 17 factors a tick -> 3). An anchor the previous tick did not
+rates the previous tick did not), and it tries the W a stage ended with on the previous
+tick (`_jump`: the stage's optimum with those rates held, the levels above kept at what
+they achieve) at the stage's start where its optimum is unique (an anchor, a damped
+level, the posture level), else where the stage would first change W (a bound joins or
+leaves; where a level has freedom left, the W it ends with depends on the path), but for
+a release from that W itself (its optimum on D is x). Where that point is within the
+bounds (after at most JUMP_TRIES tries, each holding the rates the one before crossed),
+the search goes on from it, at step 3 (it is the stage's optimum on D: step 1 there is
+nil); else from where it was. One jump replaces the bound-by-bound steps of a stage whose
+active set moved little since the previous tick (on acceleration windows, 17 factors a
+tick -> 3). An anchor the previous tick did not
 need (its level was not damped) is guessed with no rate held: the least-norm point is
 seldom on a bound (on the hands out of reach, 420 -> 413 factors over its 240 ticks;
 10 -> 6 on the tick where the damping starts).
