@@ -57,10 +57,10 @@ bounds (after at most JUMP_TRIES tries, each holding the rates the one before cr
 the search goes on from it, at step 3 (it is the stage's optimum on D: step 1 there is
 nil); else from where it was. One jump replaces the bound-by-bound steps of a stage whose
 active set moved little since the previous tick (on acceleration windows, 17 factors a
-tick -> 3). An anchor the previous tick did not
-need (its level was not damped) is guessed with no rate held: the least-norm point is
-seldom on a bound (on the hands out of reach, 420 -> 413 factors over its 240 ticks;
-10 -> 6 on the tick where the damping starts).
+tick -> 3). An anchor the previous tick did not need (its level was not damped) is
+guessed with no rate held: the least-norm point is seldom on a bound (on the hands out of
+reach, 420 -> 413 factors over its 240 ticks; 10 -> 6 on the tick where the damping
+starts).
 """
 
 from __future__ import annotations
@@ -876,15 +876,13 @@ def _gram_search(
                 if guessing and _same(warm[row], side):  # (no jump back to the W a release
                     guessing = False  # leaves: its optimum on D is x, its multipliers these)
                 worst, most = -1, tol  # the held rate whose multiplier has the most wrong sign
-                for j in range(len(held)):  # leaves; where D is empty every such one does
-                    if not decided[held[j]] and mu[j] > tol:
-                        if c >= f:
-                            side[held[j]] = 0
-                        if mu[j] > most:
-                            worst, most = held[j], mu[j]
+                for j in range(len(held)):
+                    if not decided[held[j]] and mu[j] > most:
+                        worst, most = held[j], mu[j]
                 if worst >= 0:  # it leaves, with those nearly as wrong (a symmetric task's
-                    for j in range(len(held)):  # mirrored joints: one factor, not one each)
-                        if not decided[held[j]] and mu[j] >= RELEASE_SHARE * most:
+                    share = 0.0 if c >= f else RELEASE_SHARE  # mirrored joints: one factor,
+                    for j in range(len(held)):  # not one each); where D is empty, all
+                        if not decided[held[j]] and mu[j] > tol and mu[j] >= share * most:
                             side[held[j]] = 0
                 else:  # the level's optimum: its strictly held rates stay held below
                     for j in range(len(held)):  # (not where damped: that term leaves A_k x)
