@@ -4,6 +4,8 @@ bounds bind: every level's residual to 1e-6, no bound crossed by more than 1e-9.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from numba.typed import List
@@ -98,7 +100,7 @@ def lexicographically_no_worse(x: np.ndarray, reference: np.ndarray, levels: lis
     return True
 
 
-def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray) -> None:
+def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray, daqp: bool = True) -> None:
     """x within the bounds to 1e-9, and lexicographically no worse than the cascade on
     proxsuite (1e-10) and on daqp: every level's residual equal to 1e-6, unless a backend
     left a level above short of its optimum (proxsuite by its tolerance, 2e-8, which frees
@@ -106,12 +108,15 @@ def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray) -> None:
     is always compared; daqp's is not where it solved another problem: where it crosses a
     bound by over 1e-9 (by up to 1e-6 on some random damped ones), or where its residual
     on a damped level differs from proxsuite's by over 1e-9 (that level's optimum is
-    unique; on some random damped ones, by 1e-8, which moves the levels below by 1e-6)."""
+    unique; on some random damped ones, by 1e-8, which moves the levels below by 1e-6),
+    nor where `daqp` is False."""
     _, _, _, _, lb, ub = problem
     assert np.all(x >= lb - 1e-9) and np.all(x <= ub + 1e-9)
     tight, levels, damping = Reference("proxsuite").solve(problem)
     assert tight is not None and np.all(tight >= lb - 1e-9) and np.all(tight <= ub + 1e-9)
     assert lexicographically_no_worse(x, tight, levels), "proxsuite"
+    if not daqp:
+        return
     loose = Reference("daqp").solve(problem)[0]
     if loose is None or np.any(loose < lb - 1e-9) or np.any(loose > ub + 1e-9):
         return
@@ -200,6 +205,49 @@ def test_acceleration_windows_stay_in_the_gram_search() -> None:
         if j % 3 == 0:
             assert_equal_to_the_cascade(problem, np.clip(x, lb, ub))
     assert len(calls) > 200 and excluding > 5 * len(calls)
+
+
+UNSEEN_REACH = """name: unseen_reach
+robot: talos
+dt: 0.005
+limits: {acceleration: 20.0, braking: 2.0}
+phases:
+  - duration: 2.0
+    support: double
+    targets:
+      - {limb: left_hand, offset: [0.68, 0.01, 0.32]}
+      - {limb: right_hand, offset: [0.48, -0.04, 0.13]}
+"""
+
+
+def test_an_unseen_reach_with_acceleration_windows_equals_the_cascade(tmp_path: Path) -> None:
+    """A reach drawn at random, no code tuned on it, with acceleration limits: the left arm
+    stretched near its singularity (damped levels, whose least-norm anchors sit on many
+    window bounds) and factors with a pivot the Gram search cannot call, left to part 2.
+    Those calls and every fifth other equal the cascade on proxsuite, from the warm start
+    and cold, and part 2 alone gives the same rates on every call. (daqp is not compared:
+    on one of these calls it stops 5e-11 short of a level's optimum, under what the
+    comparison can tell, which frees the posture level by 3e-5.)"""
+    task = tmp_path / "unseen_reach.yaml"
+    task.write_text(UNSEEN_REACH)
+    calls = bound_ticks(task, 20.0, 2.0)
+    unsure = damped = 0
+    for j, (problem, warm) in enumerate(calls):
+        A, b, ends, xp, lb, ub = problem
+        trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
+        left = _gram_search(A, b, _spans(ends), xp, lb, ub, warm, trail)[2] == UNSURE
+        x, _, status = bounded_hierarchy(*problem, warm)
+        by_levels, _, by_levels_status = bounded_hierarchy(*problem, warm, True)
+        assert status == by_levels_status == SETTLED
+        np.testing.assert_allclose(x, by_levels, atol=1e-7)
+        if left or j % 5 == 0:
+            cold, _, cold_status = bounded_hierarchy(*problem, COLD)
+            assert cold_status == SETTLED
+            np.testing.assert_allclose(x, cold, atol=1e-7)
+            assert_equal_to_the_cascade(problem, x, daqp=False)
+            unsure += left
+            damped += any(Reference().solve(problem)[2])
+    assert len(calls) > 200 and unsure > 0 and damped > 10
 
 
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
