@@ -225,17 +225,21 @@ def test_an_unseen_reach_with_acceleration_windows_equals_the_cascade(tmp_path: 
     stretched near its singularity (damped levels, whose least-norm anchors sit on many
     window bounds) and factors with a pivot the Gram search cannot call, left to part 2.
     Those calls and every fifth other equal the cascade on proxsuite, from the warm start
-    and cold, and part 2 alone gives the same rates on every call. (daqp is not compared:
+    and cold, and part 2 alone gives the same rates on every call. A warm start whose W
+    has a pivot unclear starts cold: some of those calls settle in the Gram search, where
+    they would all be left to part 2 at once. (daqp is not compared:
     on one of these calls it stops 5e-11 short of a level's optimum, under what the
     comparison can tell, which frees the posture level by 3e-5.)"""
     task = tmp_path / "unseen_reach.yaml"
     task.write_text(UNSEEN_REACH)
     calls = bound_ticks(task, 20.0, 2.0)
-    unsure = damped = 0
+    unsure = damped = rescued = 0
     for j, (problem, warm) in enumerate(calls):
         A, b, ends, xp, lb, ub = problem
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
         left = _gram_search(A, b, _spans(ends), xp, lb, ub, warm, trail)[2] == UNSURE
+        unclear = len(warm) > 0 and _factor(A, warm[-1], _spans(ends))[5] < 0
+        rescued += unclear and not left
         x, _, status = bounded_hierarchy(*problem, warm)
         by_levels, _, by_levels_status = bounded_hierarchy(*problem, warm, True)
         assert status == by_levels_status == SETTLED
@@ -247,7 +251,7 @@ def test_an_unseen_reach_with_acceleration_windows_equals_the_cascade(tmp_path: 
             assert_equal_to_the_cascade(problem, x, daqp=False)
             unsure += left
             damped += any(Reference().solve(problem)[2])
-    assert len(calls) > 200 and unsure > 0 and damped > 10
+    assert len(calls) > 200 and unsure > 0 and damped > 10 and rescued > 0
 
 
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])

@@ -34,7 +34,8 @@ a QP backend instead. D is represented in one of two ways:
     is not needed again. Where rows above depend on others on F, nu is not unique and the
     multipliers are part 2's (through the projection P = Z_k Z_k^T, from the factor of
     all the columns). Where a level is rank-deficient without bounds (the damping is then
-    the SVD's) or a pivot is unclear, it leaves the tick to part 2;
+    the SVD's) or a pivot is unclear, it leaves the tick to part 2 (but for the warm
+    start's W: the search then starts cold, as the result does not depend on the start);
   - part 2, `_level_by_level`: the nullspace chain Z_k of `damped_hierarchy` (SVD where a
     level is rank-deficient), D = Z_k times the nullspace of Z_k's rows W, and the
     multipliers from Z_k[W]^T mu = Z_k^T g in least squares.
@@ -771,10 +772,15 @@ def _gram_search(
     n, m = A.shape[1], A.shape[0]
     nlev = len(spans)
     stages = len(trail)
-    x, side = _start(lb, ub, warm[-1] if len(warm) == stages else np.zeros(0, dtype=np.int64))
-    free, held, AF = _split(A, side)
-    GF = gram(AF)
-    L, rows, rank = gram_cholesky(GF, len(free), spans)
+    start = warm[-1] if len(warm) == stages else np.zeros(0, dtype=np.int64)
+    while True:
+        x, side = _start(lb, ub, start)
+        free, held, AF = _split(A, side)
+        GF = gram(AF)
+        L, rows, rank = gram_cholesky(GF, len(free), spans)
+        if rank >= 0 or len(start) == 0:
+            break
+        start = np.zeros(0, dtype=np.int64)  # a pivot unclear on the warm start's W: cold
     made = [(side.copy(), free, held, AF, L, rows, rank)]  # the factors of the W seen so far
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     safe = len(free) < n and rank >= 0 and _safe(L, rows, spans)
