@@ -1,0 +1,80 @@
+"""Out-of-reach hand targets no code was tuned on: Talos in double support, both hands sent
+to offsets drawn at random (left in [0.35, 0.7] x [-0.1, 0.35] x [0.1, 0.45] m, right the
+same with y in [-0.35, 0.1]; a draw the task file's reach check refuses is drawn again),
+every second task with limits.acceleration 20 and braking 2 rad/s^2. Per task: the ticks
+where a bound binds, the cascade's ticks and the failures (both should be 0), and each
+tick's best of `--runs` QP runs after the warm-up: median, p99, p99 / median and max [us].
+
+    python bench/random_reaches.py [--seed 2] [--tasks 24] [--runs 7] [--keep DIR]
+
+`--keep DIR` writes the task files there (to time one again, e.g. beside another checkout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from wbqp.bench import WARMUP, run_timed
+from wbqp.errors import TaskFileError
+from wbqp.taskfile import load_task
+
+LEFT = (np.array([0.35, -0.1, 0.1]), np.array([0.7, 0.35, 0.45]))  # [m], from the hand
+RIGHT = (np.array([0.35, -0.35, 0.1]), np.array([0.7, 0.1, 0.45]))
+LIMITS = "limits: {acceleration: 20.0, braking: 2.0}\n"
+
+
+def task_text(name: str, left: np.ndarray, right: np.ndarray, limited: bool) -> str:
+    """A task file: both hands to their offsets in 2 s, double support."""
+    offsets = [", ".join(f"{v:.3f}" for v in o) for o in (left, right)]
+    return (
+        f"name: {name}\nrobot: talos\ndt: 0.005\n{LIMITS if limited else ''}"
+        "phases:\n  - duration: 2.0\n    support: double\n    targets:\n"
+        f"      - {{limb: left_hand, offset: [{offsets[0]}]}}\n"
+        f"      - {{limb: right_hand, offset: [{offsets[1]}]}}\n"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seed", type=int, default=2)
+    parser.add_argument("--tasks", type=int, default=24)
+    parser.add_argument("--runs", type=int, default=7, help="runs of each task, each tick's best")
+    parser.add_argument("--keep", type=Path, help="a folder for the task files")
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    folder = args.keep or Path(tempfile.mkdtemp(prefix="wbqp-reaches-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    print(
+        "| task | acceleration limits | offsets [m] | bound ticks | cascade | failures |"
+        " median | p99 | p99 / median | max |"
+    )
+    k = 0
+    while k < args.tasks:
+        left, right = rng.uniform(*LEFT), rng.uniform(*RIGHT)
+        limited = k % 2 == 1
+        path = folder / f"reach_{k}.yaml"
+        path.write_text(task_text(f"reach_{k}", left, right, limited))
+        try:
+            task, robot = load_task(path)
+        except TaskFileError:  # out of the arm's reach altogether: drawn again
+            continue
+        runs = [run_timed(task, robot, "qp") for _ in range(args.runs)]
+        us = np.min([r.tick_time[1:] for r in runs], axis=0)[WARMUP:] * 1e6
+        median, p99 = np.median(us), np.percentile(us, 99)
+        first = runs[0]
+        print(
+            f"| reach_{k} | {'yes' if limited else 'no'} | {np.round(left, 2).tolist()}, "
+            f"{np.round(right, 2).tolist()} | {int(np.sum(first.active_bounds > 0))} | "
+            f"{sum(r.cascade_ticks for r in runs)} | {sum(r.failures for r in runs)} | "
+            f"{median:.1f} | {p99:.1f} | {p99 / median:.2f} | {us.max():.1f} |",
+            flush=True,
+        )
+        k += 1
+
+
+if __name__ == "__main__":
+    main()
