@@ -210,12 +210,17 @@ def _level(
     """Steps 1-3 of the module docstring on one level: x and side updated in place; whether
     the level settled. `posture`: A_k = I (the step is then D D^T r: D is orthonormal and
     the level undamped); AZ: A_k Z, the chain's (D = Z while no rate is held); `anchor`:
-    where the damping pulls."""
+    where the damping pulls. D is made from Z at the start and after a release; a rate
+    that joins W takes its row out of D, one reflection (D N, N the nullspace of D's row)."""
     n = len(x)
+    D = Z
+    fresh = True  # D to be made from Z and W
     for _ in range(MAX_ITERATIONS):
         held = np.flatnonzero(side != 0)
         ZW = np.ascontiguousarray(Z[held, :])
-        D = _within(Z, ZW) if len(held) else Z
+        if fresh:
+            D = _within(Z, ZW) if len(held) else Z
+            fresh = False
         if D.shape[1] > 0:  # step 1, damped towards the anchor, as the cascade is
             Dt = np.ascontiguousarray(D.T)
             if posture:
@@ -236,6 +241,7 @@ def _level(
             x += max(alpha, 0.0) * p
             if block >= 0:
                 side[block] = to
+                D = _within(D, np.ascontiguousarray(D[block : block + 1, :]))
             for i in range(n):  # the held rates exactly on their bounds (D's rows are ~1e-17)
                 if side[i] != 0:
                     x[i] = lb[i] if side[i] < 0 else ub[i]
@@ -254,6 +260,7 @@ def _level(
         if worst < 0:
             return True
         side[worst] = 0
+        fresh = True
     return False
 
 
