@@ -227,9 +227,9 @@ def test_an_unseen_reach_with_acceleration_windows_equals_the_cascade(tmp_path: 
     Those calls and every fifth other equal the cascade on proxsuite, from the warm start
     and cold, and part 2 alone gives the same rates on every call. A warm start whose W
     has a pivot unclear starts cold: some of those calls settle in the Gram search, where
-    they would all be left to part 2 at once. (daqp is not compared:
-    on one of these calls it stops 5e-11 short of a level's optimum, under what the
-    comparison can tell, which frees the posture level by 3e-5.)"""
+    they would all be left to part 2 at once. (daqp is not compared: on one of these
+    calls it stops 5e-11 short of a level's optimum, under what the comparison can tell,
+    which frees the posture level by 3e-5.)"""
     task = tmp_path / "unseen_reach.yaml"
     task.write_text(UNSEEN_REACH)
     calls = bound_ticks(task, 20.0, 2.0)
