@@ -96,6 +96,7 @@ MULTIPLIER_TOL = 1e-10  # relative to the level's gradient
 PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: use the SVD
 JUMP_TOL = 1e-10  # a jump's change of the rows above, relative to their largest value
 BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
+RELEASE_TOL = 1e-8  # part 2: a released row's part off W's other rows, relative (squared)
 RELEASE_SHARE = 0.9  # a wrong multiplier at least this share of the worst's leaves with it
 JUMP_TRIES = 2  # a jump's points tried, each with the rates the one before crossed held
 Stage = tuple[int, int, int, int, int]  # `_stage`'s (s, e, c, r, norm)
@@ -195,6 +196,30 @@ def _multipliers(ZW: np.ndarray, gZ: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _released(Z: np.ndarray, D: np.ndarray, side: np.ndarray, i: int) -> tuple[np.ndarray, bool]:
+    """D (= Z N) with the direction that rate i's release from W frees: Z u, u the part of
+    Z's row i off the rows W still holds (unit; it lies in the rows of W with i, so it is
+    orthogonal to N); and whether that part is well defined (over RELEASE_TOL of the row),
+    else D is to be made anew (and where W is left empty: D is then Z, whose A_k Z the
+    caller has)."""
+    held = np.flatnonzero(side != 0)
+    if len(held) == 0:
+        return D, False
+    ZW = np.ascontiguousarray(Z[held, :])
+    L, ok = _cholesky(gram(ZW), 0.0)
+    if not ok:
+        return D, False
+    u = Z[i] - tmv(ZW, _solve(L, mv(ZW, Z[i])))
+    norm2 = np.dot(u, u)
+    if norm2 <= RELEASE_TOL * np.dot(Z[i], Z[i]):
+        return D, False
+    grown = np.empty((D.shape[0], D.shape[1] + 1))
+    grown[:, : D.shape[1]] = D
+    grown[:, D.shape[1]] = mv(Z, u / np.sqrt(norm2))
+    return grown, True
+
+
+@njit(cache=True)
 def _level(
     Ak: np.ndarray,
     bk: np.ndarray,
@@ -211,8 +236,9 @@ def _level(
     """Steps 1-3 of the module docstring on one level: x and side updated in place; whether
     the level settled. `posture`: A_k = I (the step is then D D^T r: D is orthonormal and
     the level undamped); AZ: A_k Z, the chain's (D = Z while no rate is held); `anchor`:
-    where the damping pulls. D is made from Z at the start and after a release; a rate
-    that joins W takes its row out of D, one reflection (D N, N the nullspace of D's row)."""
+    where the damping pulls. D is made from Z at the start; a rate that joins W takes its
+    row out of D, one reflection (D N, N the nullspace of D's row), and one that leaves
+    adds the direction it frees (`_released`; where that is unclear, D is made anew)."""
     n = len(x)
     D = Z
     fresh = True  # D to be made from Z and W
@@ -261,7 +287,8 @@ def _level(
         if worst < 0:
             return True
         side[worst] = 0
-        fresh = True
+        D, kept = _released(Z, D, side, worst)
+        fresh = not kept
     return False
 
 
