@@ -37,9 +37,9 @@ a QP backend instead. D is represented in one of two ways:
     the SVD's) or a pivot is unclear, it leaves the tick to part 2 (but for the warm
     start's W: the search then starts cold, as the result does not depend on the start);
   - part 2, `_level_by_level`: the nullspace chain Z_k of `damped_hierarchy` (SVD where a
-    level is rank-deficient), D = Z_k times the nullspace of Z_k's rows W (made anew
-    after a release, one reflection more for each rate that joins W), and the
-    multipliers from Z_k[W]^T mu = Z_k^T g in least squares.
+    level is rank-deficient), D = Z_k times the nullspace of Z_k's rows W (kept from step
+    to step: one reflection more for each rate that joins W, one direction more for each
+    that leaves), and the multipliers from Z_k[W]^T mu = Z_k^T g in least squares.
 
 Damping (the cascade's): level k is damped towards the solution of the level before, x_{k-1}*:
 the damped level's, which is unique, or an undamped level's least-norm optimum (found by a
