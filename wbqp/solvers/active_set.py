@@ -97,6 +97,7 @@ PIVOT_TOL = 1e-10  # a Cholesky pivot^2 under this, relative to the diagonal: us
 JUMP_TOL = 1e-10  # a jump's change of the rows above, relative to their largest value
 BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
 RELEASE_TOL = 1e-8  # part 2: a released row's part off W's other rows, relative (squared)
+ORTHO_TOL = 1e-12  # part 2: that direction's products with W's rows and D's columns
 RELEASE_SHARE = 0.9  # a wrong multiplier at least this share of the worst's leaves with it
 JUMP_TRIES = 2  # a jump's points tried, each with the rates the one before crossed held
 Stage = tuple[int, int, int, int, int]  # `_stage`'s (s, e, c, r, norm)
@@ -199,9 +200,9 @@ def _multipliers(ZW: np.ndarray, gZ: np.ndarray) -> np.ndarray:
 def _released(Z: np.ndarray, D: np.ndarray, side: np.ndarray, i: int) -> tuple[np.ndarray, bool]:
     """D (= Z N) with the direction that rate i's release from W frees: Z u, u the part of
     Z's row i off the rows W still holds (unit; it lies in the rows of W with i, so it is
-    orthogonal to N); and whether that part is well defined (over RELEASE_TOL of the row),
-    else D is to be made anew (and where W is left empty: D is then Z, whose A_k Z the
-    caller has)."""
+    orthogonal to N); and whether that part is well defined (over RELEASE_TOL of the row,
+    and orthogonal to those rows and to D to ORTHO_TOL, as a D made anew is), else D is to
+    be made anew (and where W is left empty: D is then Z, whose A_k Z the caller has)."""
     held = np.flatnonzero(side != 0)
     if len(held) == 0:
         return D, False
@@ -213,9 +214,15 @@ def _released(Z: np.ndarray, D: np.ndarray, side: np.ndarray, i: int) -> tuple[n
     norm2 = np.dot(u, u)
     if norm2 <= RELEASE_TOL * np.dot(Z[i], Z[i]):
         return D, False
+    u /= np.sqrt(norm2)
+    column = mv(Z, u)
+    if np.max(np.abs(mv(ZW, u))) > ORTHO_TOL or (
+        D.shape[1] and np.max(np.abs(tmv(D, column))) > ORTHO_TOL
+    ):
+        return D, False
     grown = np.empty((D.shape[0], D.shape[1] + 1))
     grown[:, : D.shape[1]] = D
-    grown[:, D.shape[1]] = mv(Z, u / np.sqrt(norm2))
+    grown[:, D.shape[1]] = column
     return grown, True
 
 
