@@ -3,7 +3,8 @@ to offsets drawn at random (left in [0.35, 0.7] x [-0.1, 0.35] x [0.1, 0.45] m, 
 same with y in [-0.35, 0.1]; a draw the task file's reach check refuses is drawn again),
 every second task with limits.acceleration 20 and braking 2 rad/s^2. Per task: the ticks
 where a bound binds, the cascade's ticks and the failures (both should be 0), and each
-tick's best of `--runs` QP runs after the warm-up: median, p99, p99 / median and max [us].
+tick's best of `--runs` QP runs after the warm-up (`wbqp.bench.each_tick_best`): median,
+p99, p99 / median and max [us].
 
     python bench/random_reaches.py [--seed 2] [--tasks 24] [--runs 7] [--keep DIR]
 
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wbqp.bench import WARMUP, run_timed
+from wbqp.bench import each_tick_best, run_timed
 from wbqp.errors import TaskFileError
 from wbqp.taskfile import load_task
 
@@ -63,14 +64,16 @@ def main() -> None:
         except TaskFileError:  # out of the arm's reach altogether: drawn again
             continue
         runs = [run_timed(task, robot, "qp") for _ in range(args.runs)]
-        us = np.min([r.tick_time[1:] for r in runs], axis=0)[WARMUP:] * 1e6
-        median, p99 = np.median(us), np.percentile(us, 99)
-        first = runs[0]
+        best = each_tick_best(runs)
+        if best is None:  # the runs held different bounds: not the same ticks
+            raise SystemExit(f"{path}: the runs differ")
+        ticks = best["all"]
+        median, p99 = ticks["tick_us_median"], ticks["tick_us_p99"]
         print(
             f"| reach_{k} | {'yes' if limited else 'no'} | {np.round(left, 2).tolist()}, "
-            f"{np.round(right, 2).tolist()} | {int(np.sum(first.active_bounds > 0))} | "
+            f"{np.round(right, 2).tolist()} | {best['bounds_active']['ticks']} | "
             f"{sum(r.cascade_ticks for r in runs)} | {sum(r.failures for r in runs)} | "
-            f"{median:.1f} | {p99:.1f} | {p99 / median:.2f} | {us.max():.1f} |",
+            f"{median:.1f} | {p99:.1f} | {p99 / median:.2f} | {ticks['tick_us_max']:.1f} |",
             flush=True,
         )
         k += 1
