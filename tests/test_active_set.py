@@ -19,10 +19,12 @@ from wbqp.solvers.active_set import (
     _factor_at,
     _gram_search,
     _jump,
+    _released,
     _spans,
     _stage,
     _start,
     _unheld,
+    _within,
     bounded_hierarchy,
     cold_start,
     stages,
@@ -314,6 +316,36 @@ def made(A: np.ndarray, side: np.ndarray, spans: np.ndarray) -> List:
     factors = List()
     factors.append((side.copy(), *_factor(A, side, spans)))
     return factors
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_part_2_keeps_d_through_blocks_and_releases(seed: int) -> None:
+    """Part 2's D = Z N (N the nullspace of Z's rows W), kept from step to step: a rate that
+    joins W takes its row out of D by one reflection, one that leaves adds the direction
+    it frees (`_released`). Either way D is orthonormal, zero on W's rows, and spans what
+    a D made anew from Z and W spans."""
+    rng = np.random.default_rng(seed)
+    n, d = 12, 9
+    Z = np.linalg.qr(rng.normal(size=(n, d)))[0]  # orthonormal columns, as the chain's
+    side = np.zeros(n, dtype=np.int64)
+    side[rng.choice(n, size=4, replace=False)] = 1
+    D = _within(Z, np.ascontiguousarray(Z[side != 0]))
+    for _ in range(6):
+        held, free = np.flatnonzero(side != 0), np.flatnonzero(side == 0)
+        if rng.random() < 0.5 and len(held) > 1:
+            i = int(rng.choice(held))
+            side[i] = 0
+            D, kept = _released(Z, D, side, i)
+            assert kept
+        else:
+            i = int(rng.choice(free))
+            side[i] = -1
+            D = _within(D, np.ascontiguousarray(D[i : i + 1]))
+        anew = _within(Z, np.ascontiguousarray(Z[side != 0]))
+        assert D.shape == anew.shape
+        np.testing.assert_allclose(D.T @ D, np.eye(D.shape[1]), atol=1e-12)
+        np.testing.assert_allclose(D[side != 0], 0.0, atol=1e-12)
+        np.testing.assert_allclose(D @ D.T, anew @ anew.T, atol=1e-12)  # the same span
 
 
 def test_a_factor_is_made_once_for_each_w() -> None:
