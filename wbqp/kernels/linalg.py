@@ -32,7 +32,9 @@ def singular_damping(s_min: float) -> float:
 SIGMA2 = SIGMA_SAFE * SIGMA_SAFE
 RANK_TOL_QR = 1e-9  # relative pivot under which `nullspace_qr` calls a matrix rank-deficient
 GRAM_PIVOT_TOL = 1e-12  # `gram_cholesky`: a pivot^2 under this, relative to its diagonal, is
-GRAM_ZERO_TOL = 1e-13  # not clearly one; under this it is none (the row depends on the pivots)
+# not clearly one (its rounding, about EPS of the diagonal, cannot tell a small pivot from none)
+LQ_PIVOT_TOL = 1e-8  # `level_lq`: a row's remaining norm over this, relative to its own, pivots;
+LQ_ZERO_TOL = 1e-10  # under this it is none (under the SVD's RANK_TOL); between, not clear
 EPS = float(np.finfo(np.float64).eps)
 NEWTON_STEPS = 12  # `smallest_eigenvalue`'s steps before it bisects
 JACOBI_SWEEPS = 30  # `symmetric_eigen`'s most sweeps (it converges quadratically: a few)
@@ -465,10 +467,10 @@ def gram_cholesky(G: np.ndarray, f: int, spans: np.ndarray) -> tuple[np.ndarray,
     """The L of J's LQ factorisation J = L Q^T (Q orthonormal, f columns) from the Gram
     matrix G = J J^T, pivoting within each block of rows spans[k] = (start, end): the row
     of a block least explained by the pivots so far takes the next pivot, until f pivots
-    or the block's other rows depend on the pivots (their remaining diagonal under
-    GRAM_ZERO_TOL of theirs). L[j, c] is row j's entry on pivot c (every row, pivoted or
-    not); returns L, each pivot's row, and the number of pivots, or -1 where a row is
-    neither clearly dependent nor clearly not (between GRAM_ZERO_TOL and GRAM_PIVOT_TOL)."""
+    or the block's rows are all pivoted or zero. L[j, c] is row j's entry on pivot c (every
+    row, pivoted or not); returns L, each pivot's row, and the number of pivots, or -1
+    where a block's best row is not clearly a pivot (its remaining diagonal under
+    GRAM_PIVOT_TOL of its own: `level_lq` decides)."""
     m = G.shape[0]
     L = np.zeros((m, m))
     rows = np.full(m, -1)
@@ -481,14 +483,11 @@ def gram_cholesky(G: np.ndarray, f: int, spans: np.ndarray) -> tuple[np.ndarray,
         while rank < f:
             best, left, whole = -1, -1.0, 1.0  # the best row's share, left / whole, compared
             for j in range(spans[k, 0], spans[k, 1]):  # by products (no division per row)
-                if not pivoted[j]:
-                    num, den = (remaining[j], G[j, j]) if G[j, j] > 0.0 else (0.0, 1.0)
-                    if num * whole > left * den:
-                        best, left, whole = j, num, den
-            most = left / whole
-            if best < 0 or most <= GRAM_ZERO_TOL:
+                if not pivoted[j] and G[j, j] > 0.0 and remaining[j] * whole > left * G[j, j]:
+                    best, left, whole = j, remaining[j], G[j, j]
+            if best < 0:
                 break
-            if most <= GRAM_PIVOT_TOL:
+            if left <= GRAM_PIVOT_TOL * whole:
                 return L, rows, -1
             d = np.sqrt(remaining[best])
             inverse = 1.0 / d
@@ -504,3 +503,77 @@ def gram_cholesky(G: np.ndarray, f: int, spans: np.ndarray) -> tuple[np.ndarray,
                     remaining[i] -= L[i, rank] * L[i, rank]
             rank += 1
     return L, rows[:rank].copy(), rank
+
+
+@njit(cache=True, fastmath=FAST)
+def level_lq(J: np.ndarray, spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """`gram_cholesky`'s (L, pivot rows, rank) of J J^T from J (m x f) itself, by Householder
+    reflections of its rows from the right: the same pivoting, each row's remaining norm
+    from its reflected entries (a sum of squares, not a difference: exact to about EPS of
+    the row), so that a pivot is taken down to LQ_PIVOT_TOL of its row and a row under
+    LQ_ZERO_TOL is none, as the SVD has it; -1 where a block's best row lies between.
+    L's pivots are positive, as the Cholesky factor's."""
+    m, f = J.shape
+    W = np.ascontiguousarray(J).copy()  # row i's entries on Q's columns from `rank` on
+    L = np.zeros((m, m))
+    rows = np.full(m, -1)
+    pivoted = np.zeros(m, dtype=np.bool_)
+    whole = np.zeros(m)  # each row's squared norm
+    for j in range(m):
+        for h in range(f):
+            whole[j] += J[j, h] * J[j, h]
+    v = np.zeros(f)
+    rank = 0
+    for k in range(len(spans)):
+        while rank < f:
+            best, left, own = -1, -1.0, 1.0  # the best row's share, left / own (squared)
+            for j in range(spans[k, 0], spans[k, 1]):
+                if not pivoted[j] and whole[j] > 0.0:
+                    rest = 0.0
+                    for h in range(rank, f):
+                        rest += W[j, h] * W[j, h]
+                    if rest * own > left * whole[j]:
+                        best, left, own = j, rest, whole[j]
+            if best < 0 or left <= LQ_ZERO_TOL * LQ_ZERO_TOL * own:
+                break
+            if left <= LQ_PIVOT_TOL * LQ_PIVOT_TOL * own:
+                return L, rows, -1
+            d = np.sqrt(left)  # the reflection taking W[best, rank:] to (-+d, 0, ...)
+            alpha = -d if W[best, rank] >= 0.0 else d
+            for h in range(rank, f):
+                v[h] = W[best, h]
+            v[rank] -= alpha
+            scale = 2.0 / (2.0 * d * d - 2.0 * alpha * W[best, rank])  # 2 / |v|^2
+            sign = -1.0 if alpha < 0.0 else 1.0  # L's pivot positive: Q's column negated
+            for i in range(m):
+                if pivoted[i]:  # (its entries from `rank` on are zero)
+                    continue
+                if i == best:
+                    for h in range(rank + 1, f):
+                        W[i, h] = 0.0
+                    L[i, rank] = d
+                    continue
+                t = 0.0
+                for h in range(rank, f):
+                    t += W[i, h] * v[h]
+                t *= scale
+                for h in range(rank, f):
+                    W[i, h] -= t * v[h]
+                L[i, rank] = sign * W[i, rank]
+            pivoted[best] = True
+            rows[rank] = best
+            rank += 1
+    return L, rows[:rank].copy(), rank
+
+
+@njit(cache=True)
+def lq_by_levels(
+    J: np.ndarray, G: np.ndarray, f: int, spans: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """J's LQ factor pivoting within levels, (L, pivot rows, rank; -1: not clear):
+    `gram_cholesky` of its Gram matrix G = J J^T, or, where that cannot call a pivot,
+    `level_lq` of J."""
+    L, rows, rank = gram_cholesky(G, f, spans)
+    if rank < 0:
+        return level_lq(J, spans)
+    return L, rows, rank

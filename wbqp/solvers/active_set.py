@@ -24,8 +24,9 @@ a QP backend instead. D is represented in one of two ways:
 
   - part 1, `_gram_search`: the LQ factor L of A's columns of the free rates F,
     A[:, F] = L Q^T, from the Cholesky factor of their Gram matrix A_F A_F^T pivoting
-    within each level (`wbqp.kernels.linalg.gram_cholesky`, made once for each W the tick
-    holds (`_factor_at`);
+    within each level (`wbqp.kernels.linalg.gram_cholesky`; where a row is within 1e-6 of
+    depending on the others there, Householder reflections of A_F's rows, `level_lq`, which
+    tell a small pivot from none), made once for each W the tick holds (`_factor_at`);
     Q stays implicit, Q[:, :t] = A_F[pivot rows]^T L_P^-T). With c the pivots above level
     k and r its own, D = Q[:, c:], A_k D = L[s:e, c:c+r] (zero beyond), and where every row
     above has a pivot nu solves L_P^T nu = (Q^T g_F)[:c], a triangular system. A held rate
@@ -34,8 +35,9 @@ a QP backend instead. D is represented in one of two ways:
     is not needed again. Where rows above depend on others on F, nu is not unique and the
     multipliers are part 2's (through the projection P = Z_k Z_k^T, from the factor of
     all the columns). Where a level is rank-deficient without bounds (the damping is then
-    the SVD's) or a pivot is unclear, it leaves the tick to part 2 (but for the warm
-    start's W: the search then starts cold, as the result does not depend on the start);
+    the SVD's) or a row is off the others by 1e-10 to 1e-8 of its norm (neither clearly a
+    pivot nor clearly none), it leaves the tick to part 2 (but for the warm start's W: the
+    search then starts cold, as the result does not depend on the start);
   - part 2, `_level_by_level`: the nullspace chain Z_k of `damped_hierarchy` (SVD where a
     level is rank-deficient), D = Z_k times the nullspace of Z_k's rows W (kept from step
     to step: one reflection more for each rate that joins W, one direction more for each
@@ -78,9 +80,9 @@ from wbqp.kernels.linalg import (
     cholesky_solve_into,
     columns,
     gram,
-    gram_cholesky,
     gram_damping,
     least_norm_solve,
+    lq_by_levels,
     mv,
     mv_rows,
     nullspace_qr,
@@ -496,11 +498,11 @@ def _difference(u: np.ndarray, v: np.ndarray, free: np.ndarray) -> np.ndarray:
 def _factor(
     A: np.ndarray, side: np.ndarray, spans: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """`_split`'s free rates F, held ones and A_F, and `gram_cholesky` of A_F A_F^T by
-    levels: (L, pivot rows, rank). (The Gram matrix is formed anew: all the columns' less
-    the held ones', its rounding would blur which rows depend on others.)"""
+    """`_split`'s free rates F, held ones and A_F, and its LQ factor by levels
+    (`lq_by_levels`): (L, pivot rows, rank). (The Gram matrix is formed anew: all the
+    columns' less the held ones', its rounding would blur which rows depend on others.)"""
     free, held, AF = _split(A, side)
-    L, rows, rank = gram_cholesky(gram(AF), len(free), spans)
+    L, rows, rank = lq_by_levels(AF, gram(AF), len(free), spans)
     return free, held, AF, L, rows, rank
 
 
@@ -819,7 +821,7 @@ def _gram_search(
         x, side = _start(lb, ub, start)
         free, held, AF = _split(A, side)
         GF = gram(AF)
-        L, rows, rank = gram_cholesky(GF, len(free), spans)
+        L, rows, rank = lq_by_levels(AF, GF, len(free), spans)
         if rank >= 0 or len(start) == 0:
             break
         start = np.zeros(0, dtype=np.int64)  # a pivot unclear on the warm start's W: cold
@@ -835,7 +837,7 @@ def _gram_search(
         rank0 = -1
     else:  # the dampings are those without bounds
         if len(free) < n:
-            L0, rows0, rank0 = gram_cholesky(G0, n, spans)
+            L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
             made.append(_unheld(A, L0, rows0, rank0))
         if rank0 < 0:
             return x, side, UNSURE
@@ -914,7 +916,7 @@ def _gram_search(
                 if not unique and rank0 < 0:  # else part 2's multipliers, from all columns
                     if safe:
                         G0 = _with_held(GF, A, held0)
-                    L0, rows0, rank0 = gram_cholesky(G0, n, spans)
+                    L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
                     made.append(_unheld(A, L0, rows0, rank0))
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE
