@@ -411,6 +411,18 @@ def lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, fastmath=FAST)
+def _reflect(W: np.ndarray, r: int, v: np.ndarray, start: int, scale: float) -> None:
+    """Row r of W times the reflection I - scale v v^T (scale = 2 / |v|^2; v zero before
+    `start`), in place."""
+    t = 0.0
+    for i in range(start, len(v)):
+        t += W[r, i] * v[i]
+    t *= scale
+    for i in range(start, len(v)):
+        W[r, i] -= t * v[i]
+
+
+@njit(cache=True, fastmath=FAST)
 def nullspace_qr(B: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, bool]:
     """Z N, N an orthonormal basis (d x (d - m) columns) of the nullspace of B (m x d,
     m <= d), by Householder reflections of B^T applied to Z (n x d) from the right; and
@@ -448,12 +460,7 @@ def nullspace_qr(B: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, bool]:
             for i in range(j, d):
                 C[i, c] -= t * v[i]
         for r in range(n):
-            t = 0.0
-            for i in range(j, d):
-                t += W[r, i] * v[i]
-            t *= scale
-            for i in range(j, d):
-                W[r, i] -= t * v[i]
+            _reflect(W, r, v, j, scale)
     largest = pivots.max() if m else 0.0
     full = True
     for j in range(m):
@@ -553,12 +560,7 @@ def level_lq(J: np.ndarray, spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
                         W[i, h] = 0.0
                     L[i, rank] = d
                     continue
-                t = 0.0
-                for h in range(rank, f):
-                    t += W[i, h] * v[h]
-                t *= scale
-                for h in range(rank, f):
-                    W[i, h] -= t * v[h]
+                _reflect(W, i, v, rank, scale)
                 L[i, rank] = sign * W[i, rank]
             pivoted[best] = True
             rows[rank] = best
