@@ -155,7 +155,9 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
 def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
     """Every third of the compiled tick's calls, from its warm start and cold: both equal
     the cascade, and they are the same rates, damped ticks included (the damping's anchor
-    is the level above's least-norm optimum, wherever the search starts)."""
+    is the level above's least-norm optimum, wherever the search starts), and part 2's to
+    1e-7 of their size (the residuals alone can miss a rate off along a row that nearly
+    depends on the others)."""
     calls = bound_ticks(TASKS / f"{name}.yaml")
     assert len(calls) > 20
     warmed = damped = 0
@@ -165,6 +167,8 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
         assert status == cold_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
         assert_equal_to_the_cascade(problem, cold)
+        by_levels = bounded_hierarchy(*problem, warm, True)[0]
+        np.testing.assert_allclose(x, by_levels, atol=1e-7 * (1.0 + np.max(np.abs(x))))
         _, _, _, _, lb, ub = problem
         side = trail[-1]
         assert np.all(x[side < 0] == lb[side < 0]) and np.all(x[side > 0] == ub[side > 0])
@@ -195,7 +199,7 @@ def test_acceleration_windows_stay_in_the_gram_search() -> None:
     that keep the ZMP on p_d): most rates' windows exclude 0 there. Started inside them,
     not on their bounds (where the contacts' levels lose rank on the free rates), every
     call settles in the Gram search, none left to part 2's SVDs; every third equals the
-    cascade."""
+    cascade and part 2's rates to 1e-7 of their size."""
     calls = bound_ticks(TASKS / "hands_out_of_reach.yaml", 20.0, 2.0)
     excluding = 0
     for j, (problem, warm) in enumerate(calls):
@@ -205,7 +209,10 @@ def test_acceleration_windows_stay_in_the_gram_search() -> None:
         x, _, status = _gram_search(A, b, _spans(ends), xp, lb, ub, warm, trail)
         assert status == SETTLED
         if j % 3 == 0:
-            assert_equal_to_the_cascade(problem, np.clip(x, lb, ub))
+            x = np.clip(x, lb, ub)
+            assert_equal_to_the_cascade(problem, x)
+            by_levels = bounded_hierarchy(*problem, warm, True)[0]
+            np.testing.assert_allclose(x, by_levels, atol=1e-7 * (1.0 + np.max(np.abs(x))))
     assert len(calls) > 200 and excluding > 5 * len(calls)
 
 
