@@ -320,7 +320,7 @@ def test_gram_cholesky_and_level_lq_are_the_lq_factor(seed: int) -> None:
     refuses it below (-1: its rounding cannot tell a small pivot from none); reflections
     call it one above 1e-8, none under 1e-10 (the SVD's rank), and refuse it between."""
     rng = np.random.default_rng(seed)
-    for m, f in ((5, 9), (9, 9), (12, 7)):
+    for m, f in ((5, 9), (9, 9), (12, 7), (24, 26)):
         J = rng.normal(size=(m, f))
         spans = np.array([[0, 3], [3, m]])
         L, rows, rank = gram_cholesky(J @ J.T, f, spans)
