@@ -19,24 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from wbqp.bench import each_tick_best, run_timed
+from wbqp.bench import each_tick_best, reach_task, run_timed
 from wbqp.errors import TaskFileError
 from wbqp.taskfile import load_task
 
 LEFT = (np.array([0.35, -0.1, 0.1]), np.array([0.7, 0.35, 0.45]))  # [m], from the hand
 RIGHT = (np.array([0.35, -0.35, 0.1]), np.array([0.7, 0.1, 0.45]))
-LIMITS = "limits: {acceleration: 20.0, braking: 2.0}\n"
-
-
-def task_text(name: str, left: np.ndarray, right: np.ndarray, limited: bool) -> str:
-    """A task file: both hands to their offsets in 2 s, double support."""
-    offsets = [", ".join(f"{v:.3f}" for v in o) for o in (left, right)]
-    return (
-        f"name: {name}\nrobot: talos\ndt: 0.005\n{LIMITS if limited else ''}"
-        "phases:\n  - duration: 2.0\n    support: double\n    targets:\n"
-        f"      - {{limb: left_hand, offset: [{offsets[0]}]}}\n"
-        f"      - {{limb: right_hand, offset: [{offsets[1]}]}}\n"
-    )
 
 
 def main() -> None:
@@ -58,7 +46,7 @@ def main() -> None:
         left, right = rng.uniform(*LEFT), rng.uniform(*RIGHT)
         limited = k % 2 == 1
         path = folder / f"reach_{k}.yaml"
-        path.write_text(task_text(f"reach_{k}", left, right, limited))
+        path.write_text(reach_task(f"reach_{k}", left, right, limited))
         try:
             task, robot = load_task(path)
         except TaskFileError:  # out of the arm's reach altogether: drawn again

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from numba.typed import List
 
-from wbqp.bench import bound_ticks
+from wbqp.bench import bound_ticks, reach_task
 from wbqp.kernels.linalg import gram_cholesky, level_lq, lq_by_levels
 from wbqp.solvers.active_set import (
     SETTLED,
@@ -217,12 +217,8 @@ def test_acceleration_windows_stay_in_the_gram_search() -> None:
 
 
 UNSEEN_REACHES = {  # drawn at random (bench/random_reaches.py), no code tuned on them
-    "reach_17": (
-        "[0.68, 0.01, 0.32]",
-        "[0.48, -0.04, 0.13]",
-        "limits: {acceleration: 20.0, braking: 2.0}",
-    ),
-    "reach_10": ("[0.613, 0.159, 0.316]", "[0.527, 0.084, 0.179]", ""),
+    "reach_17": ([0.68, 0.01, 0.32], [0.48, -0.04, 0.13], True),
+    "reach_10": ([0.613, 0.159, 0.316], [0.527, 0.084, 0.179], False),
 }
 
 
@@ -246,15 +242,10 @@ def test_an_unseen_reach_settles_in_the_gram_search_and_equals_part_2(
     calls with such a factor and every fifth other equal the cascade on proxsuite, warm
     and cold. (daqp is not compared: on some of these calls it stops 5e-11 short of a
     level's optimum, under what the comparison can tell, which frees the posture level.)"""
-    left, right, limits = UNSEEN_REACHES[name]
+    left, right, limited = UNSEEN_REACHES[name]
     task = tmp_path / f"{name}.yaml"
-    task.write_text(
-        f"name: {name}\nrobot: talos\ndt: 0.005\n{limits}\nphases:\n  - duration: 2.0\n"
-        f"    support: double\n    targets:\n      - {{limb: left_hand, offset: {left}}}\n"
-        f"      - {{limb: right_hand, offset: {right}}}\n"
-    )
-    acceleration = 20.0 if limits else 0.0
-    calls = bound_ticks(task, acceleration, 2.0 if limits else 20.0)
+    task.write_text(reach_task(name, np.array(left), np.array(right), limited))
+    calls = bound_ticks(task, 20.0, 2.0) if limited else bound_ticks(task)
     unclear = damped = 0
     for j, (problem, warm) in enumerate(calls):
         A, b, ends, xp, lb, ub = problem
