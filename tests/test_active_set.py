@@ -387,10 +387,11 @@ def test_part_2_keeps_d_through_blocks_and_releases(seed: int) -> None:
         np.testing.assert_allclose(D @ D.T, anew @ anew.T, atol=1e-12)  # the same span
 
 
-def test_a_factor_is_made_once_for_each_w() -> None:
+def test_a_factor_is_made_once_for_each_set_of_held_rates() -> None:
     """`_factor_at` makes `_factor`'s factor at a W the first time and returns that one
-    (the same arrays) the next; the entry for no rate held (`_unheld`, from all the
-    columns' Gram matrix) is that factor too."""
+    (the same arrays) the next, also where the same rates are held on their other bounds
+    (F is the same); the entry for no rate held (`_unheld`, from all the columns' Gram
+    matrix) is that factor too."""
     rng = np.random.default_rng(3)
     for _ in range(20):
         A, _, ends, _, _, _ = random_problem(rng)
@@ -401,10 +402,12 @@ def test_a_factor_is_made_once_for_each_w() -> None:
         first = _factor_at(A, side, spans, factors)
         again = _factor_at(A, side.copy(), spans, factors)
         fresh = _factor(A, side, spans)
-        assert len(factors) == (1 if np.array_equal(side, start) else 2)
-        assert all(
-            np.shares_memory(u, v) for u, v in zip(first[:5], again[:5], strict=True) if u.size
-        )
+        flipped = _factor_at(A, -side, spans, factors)  # each held rate on its other bound
+        assert len(factors) == (1 if np.array_equal(side != 0, start != 0) else 2)
+        for other in (again, flipped):
+            assert all(
+                np.shares_memory(u, v) for u, v in zip(first[:5], other[:5], strict=True) if u.size
+            )
         for u, v in zip(first, fresh, strict=True):
             np.testing.assert_array_equal(u, v)
         free, _, AF, L, rows, rank = _factor(A, np.zeros(n, dtype=np.int64), spans)

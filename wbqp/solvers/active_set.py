@@ -26,7 +26,7 @@ a QP backend instead. D is represented in one of two ways:
     A[:, F] = L Q^T, from the Cholesky factor of their Gram matrix A_F A_F^T pivoting
     within each level (`wbqp.kernels.linalg.gram_cholesky`; where a row is within 1e-6 of
     depending on the others there, Householder reflections of A_F's rows, `level_lq`, which
-    tell a small pivot from none), made once for each W the tick holds (`_factor_at`);
+    tell a small pivot from none), made once for each set of held rates (`_factor_at`);
     Q stays implicit, Q[:, :t] = A_F[pivot rows]^T L_P^-T). With c the pivots above level
     k and r its own, D = Q[:, c:], A_k D = L[s:e, c:c+r] (zero beyond), and where every row
     above has a pivot nu solves L_P^T nu = (Q^T g_F)[:c], a triangular system. A held rate
@@ -524,6 +524,15 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 @njit(cache=True)
+def _same_held(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two sides hold the same rates, on either of their bounds."""
+    for i in range(len(a)):  # noqa: SIM110 (numba compiles no generator expression)
+        if (a[i] == 0) != (b[i] == 0):
+            return False
+    return True
+
+
+@njit(cache=True)
 def _all(decided: np.ndarray, held: np.ndarray) -> bool:
     """np.all(decided[held]), without the copy."""
     for i in held:  # noqa: SIM110 (numba compiles no generator expression)
@@ -536,12 +545,14 @@ def _all(decided: np.ndarray, held: np.ndarray) -> bool:
 def _factor_at(
     A: np.ndarray, side: np.ndarray, spans: np.ndarray, made: list[Any]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """`_factor` at `side`, or the one made at the same sides earlier in the search (`made`:
-    (sides, `_factor`) of each, appended to): a search that comes back to a W, or a stage
-    that guesses one already seen (the W the tick started on, or none held), factors it
-    once."""
+    """`_factor` at `side`, or the one made earlier in the search with the same rates held
+    (`made`: (sides, `_factor`) of each, appended to; which bound a rate is on does not
+    change F): a search that comes back to a W, or to its rates with one on its other
+    bound (a rate that leaves its lower bound for its upper, as acceleration windows make),
+    or a stage that guesses one already seen (the W the tick started on, or none held),
+    factors it once."""
     for entry in made:
-        if _same(entry[0], side):
+        if _same_held(entry[0], side):
             return entry[1], entry[2], entry[3], entry[4], entry[5], entry[6]
     free, held, AF, L, rows, rank = _factor(A, side, spans)
     made.append((side.copy(), free, held, AF, L, rows, rank))
