@@ -44,7 +44,7 @@ def test_bench_pieces_time_and_check(tmp_path: Path) -> None:
     task, robot = load_task(write_task(tmp_path, SHORT))
     for solver in ("qp", "fsem"):
         figures, problems = time_wbqp(task, robot, solver, 1)
-        assert figures["tick_us_median"] > 0 and figures["tick_us_p95"] > 0
+        assert 0 < figures["tick_us_median"] <= figures["tick_us_p95"] <= figures["tick_us_p99"]
         if solver == "qp":  # the ticks after the warm-up, split by active bounds
             free, active = figures["bounds_free"], figures["bounds_active"]
             assert free["ticks"] + active["ticks"] == task_ticks(task) - WARMUP
@@ -53,7 +53,8 @@ def test_bench_pieces_time_and_check(tmp_path: Path) -> None:
                     assert part["tick_us_median"] <= part["tick_us_p99"] <= part["tick_us_max"]
         assert problems == []
     figures, problems = time_placo(task, robot, 1)
-    assert figures["tick_us_median"] > 0 and problems == []
+    assert 0 < figures["tick_us_median"] <= figures["tick_us_p95"] <= figures["tick_us_p99"]
+    assert problems == []
     assert time_floor(robot, robot.q_nominal, 100)["tick_us_median"] > 0
     planning = time_planning(robot, repeats=2)
     assert planning["walk_s"] >= 10.0 and planning["plan_ms_median"] > 0

@@ -110,9 +110,18 @@ def bound_ticks(path: Path, acceleration: float = 0.0, braking: float = 20.0) ->
     return solver.calls
 
 
+def percentiles(us: np.ndarray) -> dict[str, float]:
+    """Median, p95 and p99 of tick times [us] (not empty)."""
+    return {
+        "tick_us_median": float(np.median(us)),
+        "tick_us_p95": float(np.percentile(us, 95)),
+        "tick_us_p99": float(np.percentile(us, 99)),
+    }
+
+
 def stats(ticks_s: np.ndarray) -> dict[str, float]:
-    us = np.asarray(ticks_s[WARMUP:]) * 1e6
-    return {"tick_us_median": float(np.median(us)), "tick_us_p95": float(np.percentile(us, 95))}
+    """`percentiles` of the ticks [s] after the warm-up."""
+    return percentiles(np.asarray(ticks_s[WARMUP:]) * 1e6)
 
 
 PARTS = ("bounds_free", "bounds_active", "all")  # split_stats' parts
@@ -127,12 +136,7 @@ def split_stats(ticks_s: np.ndarray, active: np.ndarray) -> dict[str, dict[str, 
     for name, part in zip(PARTS, (us[~bound], us[bound], us), strict=True):
         parts[name] = {"ticks": len(part)}
         if len(part):
-            parts[name] |= {
-                "tick_us_median": float(np.median(part)),
-                "tick_us_p95": float(np.percentile(part, 95)),
-                "tick_us_p99": float(np.percentile(part, 99)),
-                "tick_us_max": float(part.max()),
-            }
+            parts[name] |= percentiles(part) | {"tick_us_max": float(part.max())}
     return parts
 
 

@@ -523,7 +523,7 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
         return
     for name, row in result["stacks"].items():
         table = Table(title=name)
-        for column in ("solver", "median [us]", "p95 [us]", "/ placo", "/ floor"):
+        for column in ("solver", "median [us]", "p95 [us]", "p99 [us]", "/ placo", "/ floor"):
             table.add_column(escape(column), justify="right")
         placo, floor = row["placo"]["tick_us_median"], row["floor"]["tick_us_median"]
         for solver, figures in row.items():
@@ -532,6 +532,7 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
                 escape(solver),
                 f"{median:.1f}",
                 f"{figures['tick_us_p95']:.1f}",
+                f"{figures['tick_us_p99']:.1f}",
                 f"{median / placo:.2f}",
                 f"{median / floor:.1f}",
             )
