@@ -100,7 +100,7 @@ JUMP_TOL = 1e-10  # a jump's change of the rows above, relative to their largest
 BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
 RELEASE_TOL = 1e-8  # part 2: a released row's part off W's other rows, relative (squared)
 ORTHO_TOL = 1e-12  # part 2: that direction's products with W's rows and D's columns
-RELEASE_SHARE = 0.9  # a wrong multiplier at least this share of the worst's leaves with it
+RELEASE_SHARE = 0.5  # a wrong multiplier at least this share of the worst's leaves with it
 JUMP_TRIES = 2  # a jump's points tried, each with the rates the one before crossed held
 Stage = tuple[int, int, int, int, int]  # `_stage`'s (s, e, c, r, norm)
 
