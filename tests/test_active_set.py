@@ -129,6 +129,13 @@ def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray, daqp: bool = Tr
     assert lexicographically_no_worse(x, loose, levels), "daqp"
 
 
+def assert_rates_of_part_2(problem: Problem, warm: np.ndarray, x: np.ndarray) -> None:
+    """x equals part 2's rates (`bounded_hierarchy` level by level) to 1e-7 of its size:
+    residuals alone can miss a rate off along a row that nearly depends on the others."""
+    by_levels = bounded_hierarchy(*problem, warm, True)[0]
+    np.testing.assert_allclose(x, by_levels, atol=1e-7 * (1.0 + np.max(np.abs(x))))
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
     """Random problems, half of them damped, cold and warm-started from a random trail (a
@@ -167,8 +174,7 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
         assert status == cold_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
         assert_equal_to_the_cascade(problem, cold)
-        by_levels = bounded_hierarchy(*problem, warm, True)[0]
-        np.testing.assert_allclose(x, by_levels, atol=1e-7 * (1.0 + np.max(np.abs(x))))
+        assert_rates_of_part_2(problem, warm, x)
         _, _, _, _, lb, ub = problem
         side = trail[-1]
         assert np.all(x[side < 0] == lb[side < 0]) and np.all(x[side > 0] == ub[side > 0])
@@ -211,8 +217,7 @@ def test_acceleration_windows_stay_in_the_gram_search() -> None:
         if j % 3 == 0:
             x = np.clip(x, lb, ub)
             assert_equal_to_the_cascade(problem, x)
-            by_levels = bounded_hierarchy(*problem, warm, True)[0]
-            np.testing.assert_allclose(x, by_levels, atol=1e-7 * (1.0 + np.max(np.abs(x))))
+            assert_rates_of_part_2(problem, warm, x)
     assert len(calls) > 200 and excluding > 5 * len(calls)
 
 

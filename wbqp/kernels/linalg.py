@@ -553,11 +553,9 @@ def level_lq(J: np.ndarray, spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
             scale = 2.0 / (2.0 * d * d - 2.0 * alpha * W[best, rank])  # 2 / |v|^2
             sign = -1.0 if alpha < 0.0 else 1.0  # L's pivot positive: Q's column negated
             for i in range(m):
-                if pivoted[i]:  # (its entries from `rank` on are zero)
+                if pivoted[i]:  # (its rows of W are not read again)
                     continue
                 if i == best:
-                    for h in range(rank + 1, f):
-                        W[i, h] = 0.0
                     L[i, rank] = d
                     continue
                 _reflect(W, i, v, rank, scale)
