@@ -45,8 +45,9 @@ def test_cholesky_solve_and_the_conditioning_test() -> None:
             U, _, Vt = np.linalg.svd(A, full_matrices=False)
             s = np.linspace(s_min, 1.0, n)
             J = U @ np.diag(s) @ Vt
-            _, safe = well_conditioned(J @ J.T)
+            L, safe = well_conditioned(J @ J.T)
             assert safe == (s_min >= SIGMA_SAFE)
+            assert not safe or np.allclose(L @ L.T, J @ J.T)  # the factor of G, not G - s^2 I
     assert not cholesky_into(np.diag([1.0, -1.0]), 0.0, np.zeros((2, 2)))
 
 
