@@ -93,9 +93,9 @@ def cholesky_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def well_conditioned(G: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Whether s_min(J) >= SIGMA_SAFE for the Gram matrix G = J J^T: exactly when
-    G - SIGMA_SAFE^2 I is positive definite, i.e. when its Cholesky works; and then the
-    Cholesky factor of G (else L is scratch: G is not factored)."""
+    """The Cholesky factor L of the Gram matrix G = J J^T, and whether s_min(J) >=
+    SIGMA_SAFE: exactly when G - SIGMA_SAFE^2 I is positive definite, i.e. when its
+    Cholesky works. Where it does not, G is not factored and L is scratch."""
     L = np.zeros(G.shape)
     safe = cholesky_into(G, -SIGMA2, L) and cholesky_into(G, 0.0, L)
     return L, safe
