@@ -175,10 +175,12 @@ def test_acceleration_limits_and_gentle_braking_keep_the_zmp_on_p_d(tmp_path: Pa
 def test_a_subclass_that_solves_its_own_way_gets_the_python_tick_and_the_same_run() -> None:
     """A QP subclass overriding `search` gets the Python tick (`make_tick`), so its method
     runs (the compiled tick would not call it); that run is the compiled tick's, on a task where
-    bounds bind (the same configurations to 1e-8 rad, bounds held on the same ticks)."""
+    bounds bind (the same configurations to 1e-8 rad, the same joints' bounds held on the
+    same ticks)."""
     task, robot = load_task(TASKS / "hands_out_of_reach.yaml")
     recording = RecordingQpSolver(robot)
     python, compiled = run(task, robot, "qp", solver=recording), run(task, robot, "qp")
     assert len(recording.calls) > 100
     np.testing.assert_allclose(python.q, compiled.q, atol=1e-8)  # (their kinematics round apart)
     np.testing.assert_array_equal(python.active_bounds, compiled.active_bounds)
+    assert python.active_limits == compiled.active_limits  # the same joints, by name

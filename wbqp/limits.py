@@ -25,6 +25,7 @@ from wbqp.robot import Robot
 from wbqp.types import FloatArray
 
 VELOCITY_MARGIN = 1e-5  # relative
+ON_BOUND = 1e-9  # [rad/s] a rate this close to a bound sits on it
 
 
 class PositionLimit:
@@ -124,9 +125,14 @@ class JointLimits:
             self.acceleration,
         )
 
-    def active(self, x: FloatArray, lb: FloatArray, ub: FloatArray, tol: float = 1e-9) -> list[str]:
-        """Names of the joints whose rate sits on a bound."""
-        return [self.names[i] for i in at_bounds(x, lb, ub, tol)]
+    def active(self, x: FloatArray, lb: FloatArray, ub: FloatArray) -> list[str]:
+        """Names of the joints whose rate sits on a bound (within ON_BOUND)."""
+        at = np.empty(len(x), dtype=np.int64)
+        return self.named(at[: at_bounds(x, lb, ub, at)])
+
+    def named(self, joints: np.ndarray) -> list[str]:
+        """The names of joints (indices into the joint rates)."""
+        return [self.names[i] for i in joints.tolist()]
 
 
 @njit(cache=True)
@@ -164,6 +170,11 @@ def joint_bounds(
 
 
 @njit(cache=True)
-def at_bounds(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, tol: float) -> list[int]:
-    """Indices i with x_i within tol of lb_i or ub_i."""
-    return [i for i in range(len(x)) if x[i] <= lb[i] + tol or x[i] >= ub[i] - tol]
+def at_bounds(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, at: np.ndarray) -> int:
+    """The number of rates x_i within ON_BOUND of lb_i or ub_i; their indices in at[:that]."""
+    count = 0
+    for i in range(len(x)):
+        if x[i] <= lb[i] + ON_BOUND or x[i] >= ub[i] - ON_BOUND:
+            at[count] = i
+            count += 1
+    return count

@@ -32,7 +32,7 @@ from wbqp.contacts import ContactKeeper, advance
 from wbqp.control.posture import PostureController, posture_law
 from wbqp.kernels.record import Record
 from wbqp.kinematics import Kinematics
-from wbqp.limits import joint_bounds
+from wbqp.limits import at_bounds, joint_bounds
 from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS
 from wbqp.scenario import GRAVITY, References
@@ -58,7 +58,7 @@ CONSTANTS = (
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
-    *("v", "u", "twists", "w_d", "bounds", "residuals", "trail"),
+    *("v", "u", "twists", "w_d", "bounds", "residuals", "trail", "on_bounds"),
 )
 
 
@@ -69,7 +69,7 @@ class TickConstantsType(Record):
 
 class TickConstants(structref.StructRefProxy):
     """What `compiled_tick` reads that stays the same objects through a run (the arrays are
-    updated in place): one argument instead of 36, a microsecond less per call."""
+    updated in place): one argument instead of 37, a microsecond less per call."""
 
 
 structref.define_proxy(TickConstants, TickConstantsType, list(CONSTANTS))  # type: ignore[no-untyped-call]
@@ -83,12 +83,13 @@ def compiled_tick(
     c_ddot_prev: np.ndarray,
     eps: np.ndarray,
     k: Any,
-) -> tuple[int, np.ndarray]:
+) -> tuple[int, np.ndarray, int]:
     """The module docstring's steps, then the kinematics at q_next (`tree_kinematics`, into
     k.oR ... k.Jcom, which held those at q). `r` is the tick's references
     (`wbqp.scenario.PackedReferences`), `k` a `TickConstants` (CONSTANTS). Returns
-    (status, q_next) and fills k.v, k.u (u + eps), k.twists, k.w_d, k.bounds (lb; ub) and,
-    on SOLVED, k.residuals (each task slot's);
+    (status, q_next, the number of joint rates on a bound: `at_bounds`, on the QP's ticks
+    that end here, else 0) and fills k.v, k.u (u + eps), k.twists, k.w_d, k.bounds (lb; ub),
+    k.on_bounds[:that number] (those rates) and, on SOLVED, k.residuals (each task slot's);
     the controller's state k.u_prev, k.c_prev is updated in place. r.indices holds the base
     limb and the other support foot (-1: none), k.q_min/k.q_max the full model's. On CASCADE
     the kinematics are left at q."""
@@ -125,7 +126,7 @@ def compiled_tick(
         MAX_FEEDBACK[0],
         MAX_FEEDBACK[1],
     )
-    status = DONE
+    status, on_bounds = DONE, 0
     if k.qp:
         k.bounds[0], k.bounds[1] = joint_bounds(
             q[7:],
@@ -140,7 +141,7 @@ def compiled_tick(
             k.acceleration,
         )
         if not k.shortcut and not k.active_set:
-            return CASCADE, q
+            return CASCADE, q, 0
         x_posture = k.posture_gain * (k.q_nominal - q[7:])
         A, b, B, c1, index = qp_stack(
             k.Jf,
@@ -161,15 +162,16 @@ def compiled_tick(
         if not solved:  # near a singularity (damped, level by level), or the bounds bind
             if not k.active_set:
                 k.trail[:] = 0  # the cascade leaves no warm start
-                return CASCADE, q
+                return CASCADE, q, 0
             x, trail, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail)
             k.trail[:] = trail  # the next tick's warm start
             if settled != SETTLED:
                 k.trail[:] = 0
-                return CASCADE, q
+                return CASCADE, q, 0
             bounded_velocity(x, lb, ub, B, c1, k.v)
             status = SOLVED
             k.residuals[:] = slot_residuals(A, b, x, index)
+        on_bounds = at_bounds(k.v[6:], lb, ub, k.on_bounds)
     else:
         k.v[:] = fsem_rates(
             k.Jf,
@@ -226,7 +228,7 @@ def compiled_tick(
         k.c,
         k.Jcom,
     )
-    return result, q_next
+    return result, q_next, on_bounds
 
 
 class Tick:
@@ -319,6 +321,7 @@ class CompiledTick(Tick):
         self.bounds = np.zeros((2, nj))
         self.residuals = np.zeros(N_SLOTS)
         self.trail = np.zeros((stages(N_SLOTS), nj), dtype=np.int64)  # the active set's warm start
+        self.on_bounds = np.zeros(nj, dtype=np.int64)  # the joint rates on a bound
         self._kin: Kinematics | None = None
         self._constants: TickConstants | None = None
 
@@ -334,7 +337,8 @@ class CompiledTick(Tick):
             *(ctl.kp, ctl.kc, ctl.dt, ctl.u_prev, ctl.c_prev),
             *self._solver_args,
             *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
-            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals, self.trail),
+            *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals),
+            *(self.trail, self.on_bounds),
         )
 
     def __call__(
@@ -348,7 +352,7 @@ class CompiledTick(Tick):
         """`compiled_tick`, finished by `QpSolver.finish` where its projection stops."""
         if kin is not self._kin:
             self._bind(kin)
-        status, q_next = compiled_tick(
+        status, q_next, on_bounds = compiled_tick(
             kin.q, refs.packed, p_prev, c_ddot_prev, eps, self._constants
         )
         if status == DONE and self.qp is None:  # FSEM's tick, the common case, first
@@ -359,8 +363,8 @@ class CompiledTick(Tick):
             return q_next, Solution(self.v, ok=False, message="non-finite rates")
         qp = self.qp
         assert qp is not None  # FSEM's tick is DONE or NON_FINITE
-        lb, ub = self.bounds
         if status == CASCADE:
+            lb, ub = self.bounds
             cmd = Command(
                 refs.base_index,
                 refs.roles,
@@ -373,7 +377,7 @@ class CompiledTick(Tick):
             self.v[:] = sol.v  # the next tick's acceleration limits start from these rates
             return self.advance(kin, refs, sol)
         kin.q = q_next
-        active = qp.limits.active(self.v[6:], lb, ub)
+        active = qp.limits.named(self.on_bounds[:on_bounds]) if on_bounds else []
         if status == SOLVED:
             return q_next, Solution(
                 self.v, unmet=unmet_tasks(self.residuals, refs.roles), active=active
