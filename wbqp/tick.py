@@ -69,7 +69,8 @@ class TickConstantsType(Record):
 
 class TickConstants(structref.StructRefProxy):
     """What `compiled_tick` reads that stays the same objects through a run (the arrays are
-    updated in place): one argument instead of 37, a microsecond less per call."""
+    updated in place): one argument instead of one for each of CONSTANTS, a microsecond less
+    per call."""
 
 
 structref.define_proxy(TickConstants, TickConstantsType, list(CONSTANTS))  # type: ignore[no-untyped-call]
