@@ -22,7 +22,7 @@ from numba import njit
 
 from wbqp.errors import ArgumentError
 from wbqp.robot import Robot
-from wbqp.types import FloatArray
+from wbqp.types import FloatArray, IntArray
 
 VELOCITY_MARGIN = 1e-5  # relative
 ON_BOUND = 1e-9  # [rad/s] a rate this close to a bound sits on it
@@ -130,7 +130,7 @@ class JointLimits:
         at = np.empty(len(x), dtype=np.int64)
         return self.named(at[: at_bounds(x, lb, ub, at)])
 
-    def named(self, joints: np.ndarray) -> list[str]:
+    def named(self, joints: IntArray) -> list[str]:
         """The names of joints (indices into the joint rates)."""
         return [self.names[i] for i in joints.tolist()]
 

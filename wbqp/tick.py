@@ -88,8 +88,8 @@ def compiled_tick(
     """The module docstring's steps, then the kinematics at q_next (`tree_kinematics`, into
     k.oR ... k.Jcom, which held those at q). `r` is the tick's references
     (`wbqp.scenario.PackedReferences`), `k` a `TickConstants` (CONSTANTS). Returns
-    (status, q_next, the number of joint rates on a bound: `at_bounds`, on the QP's ticks
-    that end here, else 0) and fills k.v, k.u (u + eps), k.twists, k.w_d, k.bounds (lb; ub),
+    (status, q_next, the number of joint rates on a bound: `at_bounds`, where the kernel
+    solved the QP, else 0) and fills k.v, k.u (u + eps), k.twists, k.w_d, k.bounds (lb; ub),
     k.on_bounds[:that number] (those rates) and, on SOLVED, k.residuals (each task slot's);
     the controller's state k.u_prev, k.c_prev is updated in place. r.indices holds the base
     limb and the other support foot (-1: none), k.q_min/k.q_max the full model's. On CASCADE
