@@ -1,7 +1,7 @@
 """Joint bounds: the braking against its closed form near both stops, upper and lower bounds
 binding alone on real ticks (the compiled path and the Python path against the cascade),
-the mirrored right hand out of reach, `active_bounds` in the run's npz, and the Python tick's
-run equal to the compiled tick's where bounds bind."""
+the mirrored right hand out of reach, `active_bounds` in the run's npz, the joints named on
+a bound, and the Python tick's run equal to the compiled tick's where bounds bind."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 from wbqp.bench import RecordingQpSolver
 from wbqp.command import build_command
 from wbqp.controller import Controller
-from wbqp.limits import JointLimits
+from wbqp.limits import ON_BOUND, JointLimits
 from wbqp.robot import Robot
 from wbqp.run import run
 from wbqp.solvers.qp import QpSolver
@@ -170,6 +170,31 @@ def test_acceleration_limits_and_gentle_braking_keep_the_zmp_on_p_d(tmp_path: Pa
     assert np.linalg.norm(d["zmp"] - d["zmp_ref"], axis=1).max() < 15e-3
     assert np.count_nonzero(d["active_bounds"]) > 200
     assert json.loads(js.read_text())["max_joint_limit_violation_rad"] <= 1e-9
+
+
+def test_the_joints_on_a_bound_are_those_within_on_bound_of_either(talos: Robot) -> None:
+    """`JointLimits.active`: a joint whose rate is within ON_BOUND of its lower or its upper
+    bound (on either side of it) is named, in joint order; one just beyond ON_BOUND inside
+    is not, and neither is a rate inside a wide window."""
+    limits = JointLimits(talos)
+    n = len(limits.names)
+    rng = np.random.default_rng(3)
+    lb, ub = -rng.uniform(0.5, 2.0, n), rng.uniform(0.5, 2.0, n)
+    x = rng.uniform(-0.4, 0.4, n)
+    placed = [  # (joint, its bound, depth inside it [ON_BOUND]; negative: beyond it)
+        (2, "upper", -0.5),
+        (5, "lower", 0.9),
+        (9, "upper", 1.1),
+        (11, "lower", 1.1),
+        (14, "lower", -1.1),
+        (20, "upper", 0.0),
+        (25, "lower", -2.0),
+    ]
+    for i, bound, depth in placed:
+        x[i] = lb[i] + depth * ON_BOUND if bound == "lower" else ub[i] - depth * ON_BOUND
+    on = [i for i, _, depth in placed if depth < 1.0]
+    assert limits.active(x, lb, ub) == [limits.names[i] for i in on]
+    assert limits.active(np.zeros(n), lb, ub) == []
 
 
 def test_a_subclass_that_solves_its_own_way_gets_the_python_tick_and_the_same_run() -> None:
