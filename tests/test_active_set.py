@@ -27,6 +27,7 @@ from wbqp.solvers.active_set import (
     _within,
     bounded_hierarchy,
     cold_start,
+    projection_first,
     stages,
 )
 from wbqp.solvers.backends import make_backend
@@ -147,9 +148,9 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
         reference, _, damping = Reference().solve(problem)
         if reference is None:
             continue
-        x, _, status = bounded_hierarchy(*problem, COLD)
+        x, _, status, _ = bounded_hierarchy(*problem, COLD)
         warm = rng.integers(-1, 2, size=(stages(len(problem[2])), len(x)))
-        x_warm, _, warm_status = bounded_hierarchy(*problem, warm)
+        x_warm, _, warm_status, _ = bounded_hierarchy(*problem, warm)
         assert status == warm_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
         assert_equal_to_the_cascade(problem, x_warm)
@@ -169,8 +170,8 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
     assert len(calls) > 20
     warmed = damped = 0
     for problem, warm in calls[1::3]:
-        x, trail, status = bounded_hierarchy(*problem, warm)
-        cold, _, cold_status = bounded_hierarchy(*problem, COLD)
+        x, trail, status, _ = bounded_hierarchy(*problem, warm)
+        cold, _, cold_status, _ = bounded_hierarchy(*problem, COLD)
         assert status == cold_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
         assert_equal_to_the_cascade(problem, cold)
@@ -212,7 +213,7 @@ def test_acceleration_windows_stay_in_the_gram_search() -> None:
         A, b, ends, xp, lb, ub = problem
         excluding += int(np.sum((lb > 0.0) | (ub < 0.0)))
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        x, _, status = _gram_search(A, b, _spans(ends), xp, lb, ub, warm, trail)
+        x, _, status, _ = _gram_search(A, b, _spans(ends), xp, lb, ub, warm, trail)
         assert status == SETTLED
         if j % 3 == 0:
             x = np.clip(x, lb, ub)
@@ -256,14 +257,14 @@ def test_an_unseen_reach_settles_in_the_gram_search_and_equals_part_2(
         A, b, ends, xp, lb, ub = problem
         spans = _spans(ends)
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        x, final, status = _gram_search(A, b, spans, xp, lb, ub, warm, trail)
+        x, final, status, _ = _gram_search(A, b, spans, xp, lb, ub, warm, trail)
         assert status == SETTLED
-        by_levels, _, by_levels_status = bounded_hierarchy(*problem, warm, True)
+        by_levels, _, by_levels_status, _ = bounded_hierarchy(*problem, warm, True)
         assert by_levels_status == SETTLED
         np.testing.assert_allclose(np.clip(x, lb, ub), by_levels, atol=1e-7)
         hard = any(pivot_unclear(A, side, spans) for side in [*warm[-1:], final])
         if hard or j % 5 == 0:
-            cold, _, cold_status = bounded_hierarchy(*problem, COLD)
+            cold, _, cold_status, _ = bounded_hierarchy(*problem, COLD)
             assert cold_status == SETTLED
             np.testing.assert_allclose(np.clip(x, lb, ub), cold, atol=1e-7)
             assert_equal_to_the_cascade(problem, cold, daqp=False)
@@ -465,22 +466,23 @@ def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:
 def test_the_two_searches_agree() -> None:
     """The Gram search (part 1) decides most random problems, damped ones among them, and its
     rates equal the level-by-level search's (part 2): to 1e-9 where no level is damped,
-    to the conditioning where one is; it leaves the rank-deficient ones (a repeated row)
-    to part 2."""
+    to the conditioning where one is; both say whether one is, as the cascade's damping
+    does; it leaves the rank-deficient ones (a repeated row) to part 2."""
     rng = np.random.default_rng(7)
     decided = damped = 0
     for trial in range(400):
         A, b, ends, xp, lb, ub = problem = random_problem(rng, damped=trial % 2 == 1)
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        x, _, status = _gram_search(A, b, _spans(ends), xp, lb, ub, COLD, trail)
+        x, _, status, damps = _gram_search(A, b, _spans(ends), xp, lb, ub, COLD, trail)
         if np.linalg.matrix_rank(A[: ends[-1]]) < min(ends[-1], A.shape[1]):
             assert status == UNSURE
         if status == UNSURE:
             continue
-        reference, _, reference_status = bounded_hierarchy(*problem, COLD, True)
+        reference, _, reference_status, reference_damps = bounded_hierarchy(*problem, COLD, True)
         assert status == reference_status == SETTLED
         x = np.clip(x, lb, ub)
         _, levels, damping = Reference().solve(problem)
+        assert damps == reference_damps == any(damping)  # (the next tick's projection skipped)
         if any(damping):  # near-singular: the rates to 1e-7, each level's residual to 1e-6
             np.testing.assert_allclose(x, reference, atol=1e-7 * (1.0 + np.max(np.abs(x))))
             for level in levels:
@@ -509,12 +511,38 @@ def test_a_cold_start_from_the_crossed_bounds_changes_nothing_but_the_path(name:
         cold_start(x_free, lb, ub, trail)
         crossed = np.where(x_free < lb, -1, 0) + np.where(x_free > ub, 1, 0)
         assert np.all(trail == crossed) and np.any(crossed)
-        x, _, status = bounded_hierarchy(*problem, trail)
-        cold, _, cold_status = bounded_hierarchy(*problem, COLD)
+        x, _, status, _ = bounded_hierarchy(*problem, trail)
+        cold, _, cold_status, _ = bounded_hierarchy(*problem, COLD)
         assert status == cold_status == SETTLED
         np.testing.assert_allclose(x, cold, atol=1e-9)
         seen += 1
     assert seen > 10
+
+
+def test_the_projection_is_not_tried_after_a_damped_tick() -> None:
+    """`projection_first`: on a stack the projection solves inside the bounds, it does so,
+    zeroes the trail and fills v, unless the tick before was damped (`damped[0]`, from
+    `bounded_hierarchy`): then it tries nothing and leaves trail and v as they were, for
+    the active set, which gives the same rates."""
+    rng = np.random.default_rng(11)
+    n = 10
+    A, b, xp = rng.normal(size=(6, n)), rng.normal(size=6), rng.normal(size=n)
+    ends = np.array([3, 6])
+    lb, ub = np.full(n, -1e3), np.full(n, 1e3)
+    B, c1 = np.zeros((6, 0)), np.zeros(0, dtype=np.int64)
+    x, trail, status, damped = bounded_hierarchy(A, b, ends, xp, lb, ub, COLD)
+    assert status == SETTLED and not damped
+    for before in (False, True):
+        kept = trail.copy()
+        kept[1, 0] = 1  # a stage's row that holds a bound, the last one none
+        v = np.full(n + 6, np.nan)
+        done = projection_first(A, b, B, c1, xp, lb, ub, kept, np.array([before]), v)
+        assert done is not before
+        if before:
+            assert np.isnan(v).all() and kept[1, 0] == 1
+        else:
+            np.testing.assert_allclose(v[6:], x, atol=1e-9)
+            assert not np.any(kept)
 
 
 def test_an_anchor_not_solved_leaves_a_guess_with_no_rate_held() -> None:
@@ -527,7 +555,7 @@ def test_an_anchor_not_solved_leaves_a_guess_with_no_rate_held() -> None:
         A, b, ends, xp, lb, ub = random_problem(rng)
         spans = _spans(ends)
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        _, _, status = _gram_search(A, b, spans, xp, lb, ub, COLD, trail)
+        _, _, status, _ = _gram_search(A, b, spans, xp, lb, ub, COLD, trail)
         levels, anchors = trail[1 : 2 * len(spans) : 2], trail[0 : 2 * len(spans) : 2]
         damping = lexicographic_lstsq(Reference().levels(A, b, ends, xp), len(xp))[1]
         if status != SETTLED or any(damping) or not np.any(levels[:-1]):
@@ -555,7 +583,7 @@ def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum()
         if reference is None or not np.all(np.isfinite(reference)):
             continue
         for level_by_level in (False, True):
-            x, _, status = bounded_hierarchy(*problem, COLD, level_by_level)
+            x, _, status, _ = bounded_hierarchy(*problem, COLD, level_by_level)
             assert status == SETTLED
             assert lexicographically_no_worse(x, reference, levels)
         checked += 1

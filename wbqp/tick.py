@@ -5,10 +5,10 @@ In order, each step the kernel of its own module:
      disturbance of Eq. (27);
   2. the Command's feedback twists (`wbqp.command.command_twists`, see wbqp.command);
   3. the resolution: FSEM (`wbqp.solvers.fsem.fsem_rates`) or the QP: where the tick before
-     held no bound, the hierarchy without bounds as one projection, kept where it applies
-     and is inside the joint bounds (`wbqp.limits.joint_bounds`); else the active set
-     (`wbqp.solvers.active_set.bounded_hierarchy`: damped near singularities as the
-     hierarchy without bounds is, and the same as it where no bound binds), warm-started
+     held no bound and was not damped, the hierarchy without bounds as one projection, kept
+     where it applies and is inside the joint bounds (`wbqp.limits.joint_bounds`); else the
+     active set (`wbqp.solvers.active_set.bounded_hierarchy`: damped near singularities as
+     the hierarchy without bounds is, and the same as it where no bound binds), warm-started
      from the trail (both `wbqp.solvers.active_set.projection_first`, as `QpSolver.finish`);
   4. q (+) v dt with the contacts held (`wbqp.contacts.advance`);
   5. the kinematics at the new configuration, for the next tick (`wbqp.tree`).
@@ -58,7 +58,7 @@ CONSTANTS = (
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
-    *("v", "u", "twists", "w_d", "bounds", "residuals", "trail", "on_bounds"),
+    *("v", "u", "twists", "w_d", "bounds", "residuals", "trail", "damped", "on_bounds"),
 )
 
 
@@ -159,13 +159,18 @@ def compiled_tick(
             k.w_d,
         )
         lb, ub = k.bounds[0], k.bounds[1]
-        solved = k.shortcut and projection_first(A, b, B, c1, x_posture, lb, ub, k.trail, k.v)
+        solved = k.shortcut and projection_first(
+            A, b, B, c1, x_posture, lb, ub, k.trail, k.damped, k.v
+        )
         if not solved:  # near a singularity (damped, level by level), or the bounds bind
             if not k.active_set:
                 k.trail[:] = 0  # the cascade leaves no warm start
                 return CASCADE, q, 0
-            x, trail, settled = bounded_hierarchy(A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail)
-            k.trail[:] = trail  # the next tick's warm start
+            x, trail, settled, damped = bounded_hierarchy(
+                A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail
+            )
+            k.trail[:] = trail  # the next tick's warm start, and whether it was damped
+            k.damped[0] = damped and settled == SETTLED
             if settled != SETTLED:
                 k.trail[:] = 0
                 return CASCADE, q, 0
@@ -322,6 +327,7 @@ class CompiledTick(Tick):
         self.bounds = np.zeros((2, nj))
         self.residuals = np.zeros(N_SLOTS)
         self.trail = np.zeros((stages(N_SLOTS), nj), dtype=np.int64)  # the active set's warm start
+        self.damped = np.zeros(1, dtype=np.bool_)  # whether the tick before was damped
         self.on_bounds = np.zeros(nj, dtype=np.int64)  # the joint rates on a bound
         self._kin: Kinematics | None = None
         self._constants: TickConstants | None = None
@@ -339,7 +345,7 @@ class CompiledTick(Tick):
             *self._solver_args,
             *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
             *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals),
-            *(self.trail, self.on_bounds),
+            *(self.trail, self.damped, self.on_bounds),
         )
 
     def __call__(

@@ -819,11 +819,12 @@ def _gram_search(
     ub: np.ndarray,
     warm: np.ndarray,
     trail: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """`bounded_hierarchy` on the Cholesky factor of the free rates' Gram matrix (module
     docstring, part 1); `warm`: the previous tick's `trail`, or empty; `trail` (filled): the
-    sides at the end of each stage. Returns x, the sides and SETTLED, NOT_SETTLED or UNSURE
-    (a level rank-deficient without bounds, or a pivot unclear: `_level_by_level` decides)."""
+    sides at the end of each stage. Returns x, the sides, SETTLED, NOT_SETTLED or UNSURE
+    (a level rank-deficient without bounds, or a pivot unclear: `_level_by_level` decides)
+    and whether a level is damped (False where UNSURE)."""
     n, m = A.shape[1], A.shape[0]
     nlev = len(spans)
     stages = len(trail)
@@ -851,10 +852,10 @@ def _gram_search(
             L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
             made.append(_unheld(A, L0, rows0, rank0))
         if rank0 < 0:
-            return x, side, UNSURE
+            return x, side, UNSURE, False
         damping, regular = _damping_of(L0, rows0, spans, n)
         if not regular:
-            return x, side, UNSURE
+            return x, side, UNSURE, False
     decided = lb >= ub  # a held rate whose multiplier has the right sign on a level above
     status = SETTLED
     previous = -1.0  # the damping of the level before (-1: none)
@@ -893,14 +894,14 @@ def _gram_search(
                 landed = True
         for _ in range(MAX_ITERATIONS):
             if rank < 0:
-                return x, side, UNSURE
+                return x, side, UNSURE, False
             f = len(free)
             stage = _stage(rows, spans, k, anchoring, m)
             c, block = stage[2], -1  # (block: the free rate the step stops on)
             if c < f and not landed:  # step 1 in D = Q[:, c:], damped towards the anchor
                 p, ok = _direction(A, b, AF, L, rows, free, x, stage, lam2, target, anchor)
                 if not ok:
-                    return x, side, UNSURE
+                    return x, side, UNSURE, False
                 alpha, to = 1.0, 0  # step 2
                 for h in range(f):
                     i = free[h]
@@ -930,7 +931,7 @@ def _gram_search(
                     L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
                     made.append(_unheld(A, L0, rows0, rank0))
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
-                        return x, side, UNSURE
+                        return x, side, UNSURE, False
                 mu, tol = _held_multipliers(
                     A, b, AF, L, rows, L0, rows0, free, held, side, x, stage, lam2, target, anchor
                 )
@@ -963,7 +964,7 @@ def _gram_search(
             status = NOT_SETTLED
         trail[row] = side
     trail[-1] = side
-    return x, side, status
+    return x, side, status, bool(np.any(damping > 0.0))
 
 
 @njit(cache=True)
@@ -975,8 +976,9 @@ def _level_by_level(
     lb: np.ndarray,
     ub: np.ndarray,
     warm: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """`bounded_hierarchy` level by level (module docstring, part 2)."""
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """`bounded_hierarchy` level by level (module docstring, part 2); returns x, the sides,
+    the status and whether a level is damped."""
     n = A.shape[1]
     Z = np.eye(n)  # the nullspace chain first: each level's rows, damping and directions
     chain, damping, spans = [Z], [0.0], [(0, 0)]  # (a first entry that types the lists)
@@ -1015,7 +1017,7 @@ def _level_by_level(
         previous = lam2
     if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True, Z, zero):
         status = NOT_SETTLED  # the posture level: A = I, undamped, the last
-    return x, side, status
+    return x, side, status, max(damping) > 0.0
 
 
 @njit(cache=True)
@@ -1039,16 +1041,19 @@ def projection_first(
     lb: np.ndarray,
     ub: np.ndarray,
     trail: np.ndarray,
+    damped: np.ndarray,
     v: np.ndarray,
 ) -> bool:
     """The warm-start policy of the QP's tick (`wbqp.tick.compiled_tick`, `QpSolver.finish`):
-    where `trail` (the tick before's) holds no bound, the hierarchy without bounds as one
-    projection (`qp_equality_solution`). Returns whether that applies and is inside [lb, ub]:
-    then v = its full velocity (`bounded_velocity`) and the trail is zeroed (the next warm
-    start is cold). Where it applies and leaves the bounds, `trail` becomes `cold_start`'s
-    for the active set. Where the trail holds bounds they likely bind again: nothing is
-    tried, and the active set starts from it."""
-    if np.any(trail[-1]):
+    where `trail` (the tick before's) holds no bound and the tick before was not damped
+    (`damped[0]`, `bounded_hierarchy`'s), the hierarchy without bounds as one projection
+    (`qp_equality_solution`). Returns whether that applies and is inside [lb, ub]: then
+    v = its full velocity (`bounded_velocity`) and the trail is zeroed (the next warm start
+    is cold). Where it applies and leaves the bounds, `trail` becomes `cold_start`'s for the
+    active set. Where the trail holds bounds they likely bind again, and where the tick
+    before was damped this one likely is (the projection then does not apply): nothing is
+    tried, and the active set starts from the trail."""
+    if damped[0] or np.any(trail[-1]):
         return False
     x, exact = qp_equality_solution(A, b, x_posture)
     if exact and bounded_velocity(x, lb, ub, B, c1, v):
@@ -1076,22 +1081,23 @@ def bounded_hierarchy(
     ub: np.ndarray,
     warm: np.ndarray,
     level_by_level: bool = False,
-) -> tuple[np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """The levels A[ends[k-1]:ends[k]] x = b, then x = x_posture, in strict priority within
     lb <= x <= ub (module docstring). `warm`: an earlier solution's trail (below), or an
     empty 2-d array; `level_by_level`: skip the search over all levels at once. Returns
-    x, the trail and the status. The trail (`stages(len(ends))` rows, n columns) holds the side
+    x, the trail, the status and whether a level is damped (`projection_first`'s `damped`
+    for the next tick). The trail (`stages(len(ends))` rows, n columns) holds the side
     of each rate (-1 on its lower bound, +1 on its upper, 0 free) at the end of each stage
     of the search; its last row, those at the optimum."""
     n = len(x_posture)
     trail = np.zeros((stages(len(ends)), n), dtype=np.int64)
     status = UNSURE
     if not level_by_level:
-        x, side, status = _gram_search(A, b, _spans(ends), x_posture, lb, ub, warm, trail)
+        x, side, status, damped = _gram_search(A, b, _spans(ends), x_posture, lb, ub, warm, trail)
     if status == UNSURE:
         final = warm[-1] if len(warm) == len(trail) else np.zeros(0, dtype=np.int64)
-        x, side, status = _level_by_level(A, b, ends, x_posture, lb, ub, final)
+        x, side, status, damped = _level_by_level(A, b, ends, x_posture, lb, ub, final)
         trail[:] = side
     for i in range(len(x)):
         x[i] = min(max(x[i], lb[i]), ub[i])
-    return x, trail, status
+    return x, trail, status, damped

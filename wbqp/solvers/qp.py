@@ -22,7 +22,8 @@ nullspace projections level by level, damped near singularities (`wbqp.solvers.h
 damped_hierarchy`, compiled; `lexicographic_lstsq` is the same in Python, for the cascade's
 damping). `wbqp.solvers.hierarchy.qp_resolution` does all that in one compiled call. With
 the active set, the projection is tried only where the tick before held no bound (else the
-bounds likely bind again), and the active set starts from the trail of the tick before, or
+bounds likely bind again) and was not damped (else this one likely is, and the projection
+does not apply), and the active set starts from the trail of the tick before, or
 from the bounds the projection crosses (`wbqp.solvers.active_set.projection_first`, the
 compiled tick's policy too). Set `qp.unconstrained_first: false` to always run the active
 set (or the cascade).
@@ -145,6 +146,7 @@ class QpSolver:
         )
         self.rates: FloatArray | None = None  # the last `solve`'s joint rates (acceleration limits)
         self.trail = np.zeros((stages(N_SLOTS), robot.model.nv - 6), dtype=np.int64)  # warm start
+        self.damped = np.zeros(1, dtype=np.bool_)  # whether the tick before was damped
         self.posture_gain = posture_gain
         self.unconstrained_first = unconstrained_first
         self.regularization = regularization
@@ -159,14 +161,15 @@ class QpSolver:
 
     def finish(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
         """The tick within the bounds [lb, ub] as the compiled tick does it: the hierarchy
-        without them where the tick before held none (`projection_first`), else the active
+        without them where the tick before held none and was not damped (`projection_first`),
+        else the active
         set from the trail (`search`); else, or on a cascade backend, the cascade (after the
         hierarchy without bounds damped near singularities, which may be inside them)."""
         x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
         A, b, B, c1, index = self.stack(kin, cmd)
         v = np.zeros(A.shape[1] + 6)
         if self.unconstrained_first and projection_first(
-            A, b, B, c1, x_posture, lb, ub, self.trail, v
+            A, b, B, c1, x_posture, lb, ub, self.trail, self.damped, v
         ):
             return Solution(v, active=self.limits.active(v[6:], lb, ub))
         if self.active_set:
@@ -179,6 +182,7 @@ class QpSolver:
                     active=self.limits.active(x, lb, ub),
                 )
         self.trail[:] = 0  # the cascade leaves no warm start
+        self.damped[0] = False
         if self.unconstrained_first:
             v, status, residuals = qp_resolution(A, b, B, c1, index, x_posture, lb, ub)
             if status == INSIDE:
@@ -200,8 +204,11 @@ class QpSolver:
         /,
     ) -> tuple[FloatArray, bool]:
         """The active set (`bounded_hierarchy`) warm-started from the trail, which it
-        replaces: the joint rates, and whether it settled."""
-        x, self.trail, settled = bounded_hierarchy(A, b, ends, x_posture, lb, ub, self.trail)
+        replaces (and `damped`): the joint rates, and whether it settled."""
+        x, self.trail, settled, damped = bounded_hierarchy(
+            A, b, ends, x_posture, lb, ub, self.trail
+        )
+        self.damped[0] = damped
         return x, settled == SETTLED
 
     def resolve(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
