@@ -536,7 +536,7 @@ def test_the_projection_is_not_tried_after_a_damped_tick() -> None:
         kept = trail.copy()
         kept[1, 0] = 1  # a stage's row that holds a bound, the last one none
         v = np.full(n + 6, np.nan)
-        done = projection_first(A, b, B, c1, xp, lb, ub, kept, np.array([before]), v)
+        done = projection_first(A, b, ends, B, c1, xp, lb, ub, kept, np.array([before]), v)
         assert done is not before
         if before:
             assert np.isnan(v).all() and kept[1, 0] == 1

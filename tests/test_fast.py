@@ -23,6 +23,7 @@ from wbqp.robot import Robot
 from wbqp.roles import N_SLOTS
 from wbqp.run import run
 from wbqp.scenario import Scenario
+from wbqp.solvers.active_set import level_projection
 from wbqp.solvers.hierarchy import INSIDE, damped_hierarchy, qp_equality_solution, qp_stack
 from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq, unmet_tasks
 from wbqp.taskfile import load_task
@@ -115,11 +116,13 @@ def test_equality_solution_is_the_lexicographic_one(robot: Robot) -> None:
 def test_damped_hierarchy_is_the_lexicographic_one_near_singularities() -> None:
     """Talos stretching its arms to full reach: where the stack's smallest singular value is
     under SIGMA_SAFE the one projection declines, and the compiled damped hierarchy equals
-    `lexicographic_lstsq` (damping included); the task residuals are the Python path's."""
+    `lexicographic_lstsq` (damping included); the task residuals are the Python path's. On
+    some of those ticks no level is damped: `level_projection` applies there, with the same
+    rates."""
     task, robot = load_task(TASKS / "stretch_arms.yaml")
     rec = run(task, robot, "qp")
     kin, scenario = Kinematics(robot), Scenario(task, robot)
-    solver, declined = QpSolver(robot), 0
+    solver, declined, by_levels = QpSolver(robot), 0, 0
     for k in range(len(rec.q) - 1):
         kin.update(rec.q[k])
         refs = scenario.at(k, kin)
@@ -135,14 +138,20 @@ def test_damped_hierarchy_is_the_lexicographic_one_near_singularities() -> None:
         levels = stack.build(cmd)
         levels[-1].b[:] = x_post
         x_ref, _ = lexicographic_lstsq(levels, stack.n)
-        declined += not qp_equality_solution(A, b, x_post)[1]
-        assert np.allclose(damped_hierarchy(A, b, index[:N_SLOTS], x_post), x_ref, atol=1e-9)
+        x_damped = damped_hierarchy(A, b, index[:N_SLOTS], x_post)
+        if not qp_equality_solution(A, b, x_post)[1]:
+            declined += 1
+            x_levels, applies = level_projection(A, b, index[:N_SLOTS], x_post)
+            if applies:  # no level damped: the same rates by the LQ factor by levels
+                assert np.allclose(x_levels, x_damped, atol=1e-9)
+                by_levels += 1
+        assert np.allclose(x_damped, x_ref, atol=1e-9)
         inf = np.full(len(x_post), np.inf)
         v, _, residuals = solver.resolution(kin, cmd, x_post, -inf, inf)
         assert np.allclose(v, stack.velocity(x_ref), atol=1e-9)
         python = solver.resolve(kin, cmd, -inf, inf).unmet
         assert unmet_tasks(residuals, cmd.roles).keys() == python.keys()
-    assert declined > 10
+    assert declined > 10 and by_levels > 10
 
 
 def test_damped_hierarchy_damps_as_lexicographic_lstsq() -> None:

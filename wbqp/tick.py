@@ -160,7 +160,7 @@ def compiled_tick(
         )
         lb, ub = k.bounds[0], k.bounds[1]
         solved = k.shortcut and projection_first(
-            A, b, B, c1, x_posture, lb, ub, k.trail, k.damped, k.v
+            A, b, index[:N_SLOTS], B, c1, x_posture, lb, ub, k.trail, k.damped, k.v
         )
         if not solved:  # near a singularity (damped, level by level), or the bounds bind
             if not k.active_set:

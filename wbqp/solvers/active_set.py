@@ -1032,9 +1032,31 @@ def cold_start(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, trail: np.ndarray)
 
 
 @njit(cache=True)
+def level_projection(
+    A: np.ndarray, b: np.ndarray, ends: np.ndarray, x_posture: np.ndarray
+) -> tuple[np.ndarray, bool]:
+    """`qp_equality_solution` where its test of the whole stack declines (a singular value
+    under SIGMA_SAFE) but no level is damped: every level met exactly with none under
+    SIGMA_SAFE in what the levels above leave free (`_safe`, on all the columns' LQ factor
+    by levels; the stack's own singular values also mix the levels' couplings). Then the
+    hierarchy's solution is still x_posture's projection, x = x_p + Q L_P^-1 (b - A x_p)_P.
+    Returns it and whether that applies."""
+    spans = _spans(ends)
+    L, rows, rank = lq_by_levels(A, gram(A), A.shape[1], spans)
+    if rank < 0 or not _safe(L, rows, spans):
+        return x_posture, False
+    residual = mv_rows(A, rows, x_posture)
+    for i in range(rank):
+        residual[i] = b[rows[i]] - residual[i]
+    step = _along(A, L, rows, _forward(L, rows, residual), 0)
+    return x_posture + step, True
+
+
+@njit(cache=True)
 def projection_first(
     A: np.ndarray,
     b: np.ndarray,
+    ends: np.ndarray,
     B: np.ndarray,
     c1: np.ndarray,
     x_posture: np.ndarray,
@@ -1047,15 +1069,17 @@ def projection_first(
     """The warm-start policy of the QP's tick (`wbqp.tick.compiled_tick`, `QpSolver.finish`):
     where `trail` (the tick before's) holds no bound and the tick before was not damped
     (`damped[0]`, `bounded_hierarchy`'s), the hierarchy without bounds as one projection
-    (`qp_equality_solution`). Returns whether that applies and is inside [lb, ub]: then
-    v = its full velocity (`bounded_velocity`) and the trail is zeroed (the next warm start
-    is cold). Where it applies and leaves the bounds, `trail` becomes `cold_start`'s for the
-    active set. Where the trail holds bounds they likely bind again, and where the tick
-    before was damped this one likely is (the projection then does not apply): nothing is
-    tried, and the active set starts from the trail."""
+    (`qp_equality_solution`, else `level_projection`). Returns whether that applies and is
+    inside [lb, ub]: then v = its full velocity (`bounded_velocity`) and the trail is zeroed
+    (the next warm start is cold). Where it applies and leaves the bounds, `trail` becomes
+    `cold_start`'s for the active set. Where the trail holds bounds they likely bind again,
+    and where the tick before was damped this one likely is (the projection then does not
+    apply): nothing is tried, and the active set starts from the trail."""
     if damped[0] or np.any(trail[-1]):
         return False
     x, exact = qp_equality_solution(A, b, x_posture)
+    if not exact:
+        x, exact = level_projection(A, b, ends, x_posture)
     if exact and bounded_velocity(x, lb, ub, B, c1, v):
         trail[:] = 0
         return True

@@ -169,7 +169,7 @@ class QpSolver:
         A, b, B, c1, index = self.stack(kin, cmd)
         v = np.zeros(A.shape[1] + 6)
         if self.unconstrained_first and projection_first(
-            A, b, B, c1, x_posture, lb, ub, self.trail, self.damped, v
+            A, b, index[:N_SLOTS], B, c1, x_posture, lb, ub, self.trail, self.damped, v
         ):
             return Solution(v, active=self.limits.active(v[6:], lb, ub))
         if self.active_set:
