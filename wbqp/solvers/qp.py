@@ -162,9 +162,9 @@ class QpSolver:
     def finish(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
         """The tick within the bounds [lb, ub] as the compiled tick does it: the hierarchy
         without them where the tick before held none and was not damped (`projection_first`),
-        else the active
-        set from the trail (`search`); else, or on a cascade backend, the cascade (after the
-        hierarchy without bounds damped near singularities, which may be inside them)."""
+        else the active set from the trail (`search`); else, or on a cascade backend, the
+        cascade (after the hierarchy without bounds damped near singularities, which may be
+        inside them)."""
         x_posture = self.posture_gain * (self.q_nominal - kin.q[7:])
         A, b, B, c1, index = self.stack(kin, cmd)
         v = np.zeros(A.shape[1] + 6)
