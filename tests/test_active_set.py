@@ -11,7 +11,7 @@ import pytest
 from numba.typed import List
 
 from wbqp.bench import bound_ticks, reach_task
-from wbqp.kernels.linalg import gram_cholesky, level_lq, lq_by_levels
+from wbqp.kernels.linalg import gram, gram_cholesky, level_lq, lq_by_levels
 from wbqp.solvers.active_set import (
     SETTLED,
     UNSURE,
@@ -283,7 +283,7 @@ def test_the_recorded_calls_start_where_the_compiled_tick_starts(name: str) -> N
     left = COLD
     for problem, warm in calls:
         A, b, _, xp, lb, ub = problem
-        x_free, exact = qp_equality_solution(A, b, xp)
+        x_free, exact = qp_equality_solution(A, b, xp, gram(A))
         if len(left) and np.array_equal(warm, left):
             chained += 1
         elif exact:
@@ -504,7 +504,7 @@ def test_a_cold_start_from_the_crossed_bounds_changes_nothing_but_the_path(name:
     seen = 0
     for problem, _ in bound_ticks(TASKS / f"{name}.yaml"):
         A, b, ends, xp, lb, ub = problem
-        x_free, exact = qp_equality_solution(A, b, xp)
+        x_free, exact = qp_equality_solution(A, b, xp, gram(A))
         if not exact or np.all((lb <= x_free) & (x_free <= ub)):  # (a tick after bounds)
             continue
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)

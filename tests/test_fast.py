@@ -11,6 +11,7 @@ from wbqp.kernels.linalg import (
     SIGMA_SAFE,
     cholesky_into,
     cholesky_solve,
+    gram,
     least_norm_solve,
     smallest_eigenvalue,
     symmetric_eigen,
@@ -138,10 +139,10 @@ def test_damped_hierarchy_is_the_lexicographic_one_near_singularities() -> None:
         levels = stack.build(cmd)
         levels[-1].b[:] = x_post
         x_ref, _ = lexicographic_lstsq(levels, stack.n)
-        x_damped = damped_hierarchy(A, b, index[:N_SLOTS], x_post)
-        if not qp_equality_solution(A, b, x_post)[1]:
+        x_damped, G = damped_hierarchy(A, b, index[:N_SLOTS], x_post), gram(A)
+        if not qp_equality_solution(A, b, x_post, G)[1]:
             declined += 1
-            x_levels, applies = level_projection(A, b, index[:N_SLOTS], x_post)
+            x_levels, applies = level_projection(A, b, index[:N_SLOTS], x_post, G)
             if applies:  # no level damped: the same rates by the LQ factor by levels
                 assert np.allclose(x_levels, x_damped, atol=1e-9)
                 by_levels += 1

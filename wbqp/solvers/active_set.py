@@ -1033,16 +1033,16 @@ def cold_start(x: np.ndarray, lb: np.ndarray, ub: np.ndarray, trail: np.ndarray)
 
 @njit(cache=True)
 def level_projection(
-    A: np.ndarray, b: np.ndarray, ends: np.ndarray, x_posture: np.ndarray
+    A: np.ndarray, b: np.ndarray, ends: np.ndarray, x_posture: np.ndarray, G: np.ndarray
 ) -> tuple[np.ndarray, bool]:
     """`qp_equality_solution` where its test of the whole stack declines (a singular value
     under SIGMA_SAFE) but no level is damped: every level met exactly with none under
     SIGMA_SAFE in what the levels above leave free (`_safe`, on all the columns' LQ factor
     by levels; the stack's own singular values also mix the levels' couplings). Then the
     hierarchy's solution is still x_posture's projection, x = x_p + Q L_P^-1 (b - A x_p)_P.
-    Returns it and whether that applies."""
+    G: A A^T (`gram`). Returns it and whether that applies."""
     spans = _spans(ends)
-    L, rows, rank = lq_by_levels(A, gram(A), A.shape[1], spans)
+    L, rows, rank = lq_by_levels(A, G, A.shape[1], spans)
     if rank < 0 or not _safe(L, rows, spans):
         return x_posture, False
     residual = mv_rows(A, rows, x_posture)
@@ -1077,9 +1077,10 @@ def projection_first(
     apply): nothing is tried, and the active set starts from the trail."""
     if damped[0] or np.any(trail[-1]):
         return False
-    x, exact = qp_equality_solution(A, b, x_posture)
+    G = gram(A)  # (one Gram matrix for both)
+    x, exact = qp_equality_solution(A, b, x_posture, G)
     if not exact:
-        x, exact = level_projection(A, b, ends, x_posture)
+        x, exact = level_projection(A, b, ends, x_posture, G)
     if exact and bounded_velocity(x, lb, ub, B, c1, v):
         trail[:] = 0
         return True

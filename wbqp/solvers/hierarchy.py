@@ -116,16 +116,16 @@ def qp_stack(
 
 @njit(cache=True)
 def qp_equality_solution(
-    A: np.ndarray, b: np.ndarray, x_posture: np.ndarray
+    A: np.ndarray, b: np.ndarray, x_posture: np.ndarray, G: np.ndarray
 ) -> tuple[np.ndarray, bool]:
     """The hierarchy of A x = b (by levels) over the posture x = x_posture at once, and whether
     that applies: with full row rank and no singular value under SIGMA_SAFE every level is
     met exactly, every level's damping is zero (a level's singular values in what the levels
     above leave free are no smaller than the stack's), and the strict hierarchy's solution
-    is x_posture's projection, x = x_p + A^T (A A^T)^-1 (b - A x_p)."""
+    is x_posture's projection, x = x_p + A^T (A A^T)^-1 (b - A x_p). G: A A^T (`gram`)."""
     if A.shape[0] > A.shape[1]:
         return x_posture, False
-    L, safe = well_conditioned(gram(A))
+    L, safe = well_conditioned(G)
     if not safe:
         return x_posture, False
     residual = (b - mv(A, x_posture)).reshape(-1, 1)
@@ -180,7 +180,7 @@ def qp_resolution(
     damping. Returns the full velocity v, a status (INSIDE: x is the QP's answer, clipped to
     the bounds; OUTSIDE: it leaves [lb, ub] and the cascade must run) and each task slot's
     residual norm (zero when the one projection applied: it meets every task)."""
-    x, exact = qp_equality_solution(A, b, x_posture)
+    x, exact = qp_equality_solution(A, b, x_posture, gram(A))
     if not exact:
         x = damped_hierarchy(A, b, index[:N_SLOTS], x_posture)
     residuals = np.zeros(N_SLOTS)
