@@ -64,7 +64,10 @@ active set moved little since the previous tick (on acceleration windows, 17 fac
 tick -> 3). An anchor the previous tick did not need (its level was not damped) is
 guessed with no rate held: the least-norm point is seldom on a bound (on the hands out of
 reach, 420 -> 413 factors over its 240 ticks; 10 -> 6 on the tick where the damping
-starts).
+starts). A damped level whose jump does not land starts from where its anchor started
+(the levels above's optimum, on its W), not from the anchor: the least-norm point leans
+on many bounds (with acceleration windows, on most of them), which the damped level
+then releases a few at a time, a factor each.
 """
 
 from __future__ import annotations
@@ -861,6 +864,7 @@ def _gram_search(
     previous = -1.0  # the damping of the level before (-1: none)
     zero = np.zeros(n)
     anchor = zero
+    x_above, side_above = x, side  # where the anchor started: the levels above's optimum
     for item in range(2 * nlev + 2):  # level k's anchor (if it needs one), then level k
         k = item // 2
         lam2 = damping[k]
@@ -875,6 +879,9 @@ def _gram_search(
         norm = anchoring or k == nlev  # min ||x - target||^2: A = I, undamped
         target = zero if anchoring else x_posture
         s = spans[k, 0] if k < nlev else m  # the level's first row
+        anchored = not norm and lam2 > 0.0 and previous == 0.0  # (its anchor just solved)
+        if anchoring:
+            x_above, side_above = x.copy(), side.copy()
         if not norm:
             anchor = zero if previous < 0.0 else x.copy()
             previous = lam2
@@ -892,6 +899,9 @@ def _gram_search(
             if jump[0]:
                 x, side, free, held, AF, L, rows, rank = jump[1:]
                 landed = True
+        if anchored and not landed:  # from the levels above's optimum, not the anchor's
+            x, side = x_above, side_above  # (which holds the rates the least-norm point
+            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made)  # leans on)
         for _ in range(MAX_ITERATIONS):
             if rank < 0:
                 return x, side, UNSURE, False
