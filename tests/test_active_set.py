@@ -545,6 +545,26 @@ def test_the_projection_is_not_tried_after_a_damped_tick() -> None:
             assert not np.any(kept)
 
 
+def test_the_tick_after_a_damped_one_gets_the_same_rates_bit_for_bit() -> None:
+    """`was_damped` (the dampings computed at once, not after the tests that no level is
+    damped) changes nothing but the path: the same rates, trail, status and damping, bit
+    for bit, on damped and undamped problems warm-started where their bounds are held."""
+    rng = np.random.default_rng(5)
+    damped = undamped = 0
+    for j in range(300):
+        problem = random_problem(rng, damped=j % 2 == 0)
+        warm = bounded_hierarchy(*problem, COLD)[1]
+        if not np.any(warm[-1]):  # (no rate held at the start: no test to skip)
+            continue
+        first = bounded_hierarchy(*problem, warm)
+        after = bounded_hierarchy(*problem, warm, False, True)
+        assert first[2] == after[2] and first[3] == after[3]
+        assert np.array_equal(first[0], after[0]) and np.array_equal(first[1], after[1])
+        damped += first[3]
+        undamped += not first[3]
+    assert damped > 20 and undamped > 20
+
+
 def test_an_anchor_not_solved_leaves_a_guess_with_no_rate_held() -> None:
     """Where no level is damped no anchor is solved, and the trail's anchor rows hold no
     rate (the next tick's guess: the least-norm point is seldom on a bound), while the

@@ -167,7 +167,7 @@ def compiled_tick(
                 k.trail[:] = 0  # the cascade leaves no warm start
                 return CASCADE, q, 0
             x, trail, settled, damped = bounded_hierarchy(
-                A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail
+                A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail, False, k.damped[0]
             )
             k.trail[:] = trail  # the next tick's warm start, and whether it was damped
             k.damped[0] = damped and settled == SETTLED

@@ -822,12 +822,14 @@ def _gram_search(
     ub: np.ndarray,
     warm: np.ndarray,
     trail: np.ndarray,
+    was_damped: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """`bounded_hierarchy` on the Cholesky factor of the free rates' Gram matrix (module
     docstring, part 1); `warm`: the previous tick's `trail`, or empty; `trail` (filled): the
-    sides at the end of each stage. Returns x, the sides, SETTLED, NOT_SETTLED or UNSURE
-    (a level rank-deficient without bounds, or a pivot unclear: `_level_by_level` decides)
-    and whether a level is damped (False where UNSURE)."""
+    sides at the end of each stage; `was_damped`: `bounded_hierarchy`'s. Returns x, the
+    sides, SETTLED, NOT_SETTLED or UNSURE (a level rank-deficient without bounds, or a
+    pivot unclear: `_level_by_level` decides) and whether a level is damped (False where
+    UNSURE)."""
     n, m = A.shape[1], A.shape[0]
     nlev = len(spans)
     stages = len(trail)
@@ -842,12 +844,13 @@ def _gram_search(
         start = np.zeros(0, dtype=np.int64)  # a pivot unclear on the warm start's W: cold
     made = [(side.copy(), free, held, AF, L, rows, rank)]  # the factors of the W seen so far
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
-    safe = len(free) < n and rank >= 0 and _safe(L, rows, spans)
+    tests = len(free) < n and not was_damped  # (where the tick before was damped, this
+    safe = tests and rank >= 0 and _safe(L, rows, spans)  # one likely is: no test passes)
     held0 = held  # (the start's held rates: all the columns' Gram matrix is GF plus theirs)
     G0 = np.zeros((0, 0)) if safe else _with_held(GF, A, held0)  # (not needed where safe)
-    if safe or (len(free) < n and _conditioned(G0, n)):  # no level damped; the posture
-        damping = np.zeros(nlev + 1)  # level has no freedom left where the stack (then of
-        if m == n:  # rank n) has n rows
+    if safe or (tests and _conditioned(G0, n)):  # no level damped; the posture level has
+        damping = np.zeros(nlev + 1)  # no freedom left where the stack (then of rank n)
+        if m == n:  # has n rows
             damping[-1] = -1.0
         rank0 = -1
     else:  # the dampings are those without bounds
@@ -1116,10 +1119,15 @@ def bounded_hierarchy(
     ub: np.ndarray,
     warm: np.ndarray,
     level_by_level: bool = False,
+    was_damped: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """The levels A[ends[k-1]:ends[k]] x = b, then x = x_posture, in strict priority within
     lb <= x <= ub (module docstring). `warm`: an earlier solution's trail (below), or an
-    empty 2-d array; `level_by_level`: skip the search over all levels at once. Returns
+    empty 2-d array; `level_by_level`: skip the search over all levels at once;
+    `was_damped`: whether that solution was damped (it returned True), then the dampings
+    are computed at once, without first testing that no level is damped (`_safe`,
+    `_conditioned`: they seldom pass on the tick after a damped one); the result is the
+    same. Returns
     x, the trail, the status and whether a level is damped (`projection_first`'s `damped`
     for the next tick). The trail (`stages(len(ends))` rows, n columns) holds the side
     of each rate (-1 on its lower bound, +1 on its upper, 0 free) at the end of each stage
@@ -1128,7 +1136,9 @@ def bounded_hierarchy(
     trail = np.zeros((stages(len(ends)), n), dtype=np.int64)
     status = UNSURE
     if not level_by_level:
-        x, side, status, damped = _gram_search(A, b, _spans(ends), x_posture, lb, ub, warm, trail)
+        x, side, status, damped = _gram_search(
+            A, b, _spans(ends), x_posture, lb, ub, warm, trail, was_damped
+        )
     if status == UNSURE:
         final = warm[-1] if len(warm) == len(trail) else np.zeros(0, dtype=np.int64)
         x, side, status, damped = _level_by_level(A, b, ends, x_posture, lb, ub, final)

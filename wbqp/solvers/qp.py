@@ -206,7 +206,7 @@ class QpSolver:
         """The active set (`bounded_hierarchy`) warm-started from the trail, which it
         replaces (and `damped`): the joint rates, and whether it settled."""
         x, self.trail, settled, damped = bounded_hierarchy(
-            A, b, ends, x_posture, lb, ub, self.trail
+            A, b, ends, x_posture, lb, ub, self.trail, False, self.damped[0]
         )
         self.damped[0] = damped
         return x, settled == SETTLED
