@@ -8,13 +8,15 @@ each from its own warm start, in their order; the best of seven passes per call,
 
 `--against DIR` times DIR's wbqp/solvers/active_set.py beside this one in the same process
 (e.g. `git worktree add ../old HEAD~1`), passes interleaved: this VM's speed moves by up to
-2x between runs, so compare within one.
+2x between runs, so compare within one. (A checkout whose `bounded_hierarchy` takes no
+`was_damped` is called without it.)
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import sys
 import time
 from pathlib import Path
@@ -43,12 +45,18 @@ def load(checkout: Path) -> ModuleType:
 
 
 def one_pass(module: ModuleType, calls: list[BoundTick]) -> np.ndarray:
-    """Each call's time [s], in order, from its warm start."""
+    """Each call's time [s], in order, from its warm start, and where the module takes it,
+    `was_damped` as the compiled tick passes it: whether the call before was damped, where
+    this one's warm start is that call's trail (the tick after it)."""
     solve: Any = module.bounded_hierarchy  # (numba's dispatcher, untyped)
+    told = "was_damped" in inspect.signature(solve.py_func).parameters
     times = np.zeros(len(calls))
+    left, damped = np.zeros((0, 0), dtype=np.int64), False
     for j, (problem, warm) in enumerate(calls):
+        after = damped and np.array_equal(warm, left)
+        arguments = (*problem, warm, False, after) if told else (*problem, warm)
         start = time.perf_counter()
-        solve(*problem, warm)
+        _, left, _, damped = solve(*arguments)
         times[j] = time.perf_counter() - start
     return times
 
