@@ -1127,11 +1127,11 @@ def bounded_hierarchy(
     `was_damped`: whether that solution was damped (it returned True), then the dampings
     are computed at once, without first testing that no level is damped (`_safe`,
     `_conditioned`: they seldom pass on the tick after a damped one); the result is the
-    same. Returns
-    x, the trail, the status and whether a level is damped (`projection_first`'s `damped`
-    for the next tick). The trail (`stages(len(ends))` rows, n columns) holds the side
-    of each rate (-1 on its lower bound, +1 on its upper, 0 free) at the end of each stage
-    of the search; its last row, those at the optimum."""
+    same. Returns x, the trail, the status and whether a level is damped
+    (`projection_first`'s `damped` for the next tick, and that tick's `was_damped`). The
+    trail (`stages(len(ends))` rows, n columns) holds the side of each rate (-1 on its
+    lower bound, +1 on its upper, 0 free) at the end of each stage of the search; its last
+    row, those at the optimum."""
     n = len(x_posture)
     trail = np.zeros((stages(len(ends)), n), dtype=np.int64)
     status = UNSURE
