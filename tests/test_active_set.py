@@ -213,7 +213,7 @@ def test_acceleration_windows_stay_in_the_gram_search() -> None:
         A, b, ends, xp, lb, ub = problem
         excluding += int(np.sum((lb > 0.0) | (ub < 0.0)))
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        x, _, status, _ = _gram_search(A, b, _spans(ends), xp, lb, ub, warm, trail)
+        x, _, status, _ = _gram_search(A, b, _spans(ends), xp, lb, ub, warm, trail, False)
         assert status == SETTLED
         if j % 3 == 0:
             x = np.clip(x, lb, ub)
@@ -257,7 +257,7 @@ def test_an_unseen_reach_settles_in_the_gram_search_and_equals_part_2(
         A, b, ends, xp, lb, ub = problem
         spans = _spans(ends)
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        x, final, status, _ = _gram_search(A, b, spans, xp, lb, ub, warm, trail)
+        x, final, status, _ = _gram_search(A, b, spans, xp, lb, ub, warm, trail, False)
         assert status == SETTLED
         by_levels, _, by_levels_status, _ = bounded_hierarchy(*problem, warm, True)
         assert by_levels_status == SETTLED
@@ -473,7 +473,7 @@ def test_the_two_searches_agree() -> None:
     for trial in range(400):
         A, b, ends, xp, lb, ub = problem = random_problem(rng, damped=trial % 2 == 1)
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        x, _, status, damps = _gram_search(A, b, _spans(ends), xp, lb, ub, COLD, trail)
+        x, _, status, damps = _gram_search(A, b, _spans(ends), xp, lb, ub, COLD, trail, False)
         if np.linalg.matrix_rank(A[: ends[-1]]) < min(ends[-1], A.shape[1]):
             assert status == UNSURE
         if status == UNSURE:
@@ -575,7 +575,7 @@ def test_an_anchor_not_solved_leaves_a_guess_with_no_rate_held() -> None:
         A, b, ends, xp, lb, ub = random_problem(rng)
         spans = _spans(ends)
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        _, _, status, _ = _gram_search(A, b, spans, xp, lb, ub, COLD, trail)
+        _, _, status, _ = _gram_search(A, b, spans, xp, lb, ub, COLD, trail, False)
         levels, anchors = trail[1 : 2 * len(spans) : 2], trail[0 : 2 * len(spans) : 2]
         damping = lexicographic_lstsq(Reference().levels(A, b, ends, xp), len(xp))[1]
         if status != SETTLED or any(damping) or not np.any(levels[:-1]):

@@ -441,7 +441,8 @@ class Controller:
             A, b, _, _, index = solver.stack(kin, cmd)  # the active set's kernels
             tight = np.full(A.shape[1], 1e-3)
             warm = np.zeros((stages(N_SLOTS), A.shape[1]), dtype=np.int64)
-            bounded_hierarchy(A, b, index[:N_SLOTS], np.zeros(A.shape[1]), -tight, tight, warm)
+            zero = np.zeros(A.shape[1])  # (every argument given, as the tick gives them)
+            bounded_hierarchy(A, b, index[:N_SLOTS], zero, -tight, tight, warm, False, False)
             n = len(lb)  # and the damped hierarchy's SVD, which loads LAPACK on its first call
             damped_hierarchy(np.eye(1, n), np.zeros(1), np.ones(4, dtype=np.int64), np.zeros(n))
         if isinstance(scenario, TaskStack):

@@ -822,7 +822,7 @@ def _gram_search(
     ub: np.ndarray,
     warm: np.ndarray,
     trail: np.ndarray,
-    was_damped: bool = False,
+    was_damped: bool,
 ) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """`bounded_hierarchy` on the Cholesky factor of the free rates' Gram matrix (module
     docstring, part 1); `warm`: the previous tick's `trail`, or empty; `trail` (filled): the
@@ -1135,9 +1135,9 @@ def bounded_hierarchy(
     n = len(x_posture)
     trail = np.zeros((stages(len(ends)), n), dtype=np.int64)
     status = UNSURE
-    if not level_by_level:
-        x, side, status, damped = _gram_search(
-            A, b, _spans(ends), x_posture, lb, ub, warm, trail, was_damped
+    if not level_by_level:  # (bool(): where was_damped is omitted, its literal default
+        x, side, status, damped = _gram_search(  # would compile the search once more)
+            A, b, _spans(ends), x_posture, lb, ub, warm, trail, bool(was_damped)
         )
     if status == UNSURE:
         final = warm[-1] if len(warm) == len(trail) else np.zeros(0, dtype=np.int64)
