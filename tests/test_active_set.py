@@ -359,7 +359,7 @@ def test_gram_cholesky_and_level_lq_are_the_lq_factor(seed: int) -> None:
 def made(A: np.ndarray, side: np.ndarray, spans: np.ndarray) -> List:
     """`_factor_at`'s list of factors made, with the one at `side`."""
     factors = List()
-    factors.append((side.copy(), *_factor(A, side, spans)))
+    factors.append((side.copy(), *_factor(A, side, spans, len(spans)), len(spans)))
     return factors
 
 
@@ -405,10 +405,11 @@ def test_a_factor_is_made_once_for_each_set_of_held_rates() -> None:
         start = np.where(rng.random(n) < 0.3, -1, 0)
         factors = made(A, start, spans)
         side = np.where(rng.random(n) < 0.3, 1, 0)
-        first = _factor_at(A, side, spans, factors)
-        again = _factor_at(A, side.copy(), spans, factors)
-        fresh = _factor(A, side, spans)
-        flipped = _factor_at(A, -side, spans, factors)  # each held rate on its other bound
+        levels = len(spans)
+        first = _factor_at(A, side, spans, factors, levels)
+        again = _factor_at(A, side.copy(), spans, factors, levels)
+        fresh = _factor(A, side, spans, levels)
+        flipped = _factor_at(A, -side, spans, factors, levels)  # each held rate on its other bound
         assert len(factors) == (1 if np.array_equal(side != 0, start != 0) else 2)
         for other in (again, flipped):
             assert all(
@@ -416,12 +417,48 @@ def test_a_factor_is_made_once_for_each_set_of_held_rates() -> None:
             )
         for u, v in zip(first, fresh, strict=True):
             np.testing.assert_array_equal(u, v)
-        free, _, AF, L, rows, rank = _factor(A, np.zeros(n, dtype=np.int64), spans)
-        unheld = _unheld(A, *lq_by_levels(A, A @ A.T, n, spans))
+        free, _, AF, L, rows, rank = _factor(A, np.zeros(n, dtype=np.int64), spans, levels)
+        unheld = _unheld(A, *lq_by_levels(A, A @ A.T, n, spans), levels)
         assert np.all(unheld[0] == 0) and np.array_equal(unheld[1], free) and len(unheld[2]) == 0
         np.testing.assert_array_equal(unheld[3], AF)
         assert unheld[6] == rank and np.array_equal(unheld[5], rows)
         np.testing.assert_allclose(unheld[4], L, atol=1e-12)
+
+
+def test_a_factor_of_the_levels_a_stage_reads_is_the_whole_factor_there() -> None:
+    """`_factor` of the first k levels (what a stage at level k reads): the whole factor's
+    pivots on those levels' rows, in its order, and its L there; `_factor_at` returns it
+    where k levels or fewer are asked, and makes the whole one where more are."""
+    rng = np.random.default_rng(13)
+    partial = 0
+    for _ in range(60):
+        A, _, ends, _, _, _ = random_problem(rng)
+        n, spans = A.shape[1], _spans(ends)
+        levels = len(spans)
+        side = np.where(rng.random(n) < 0.3, -1, 0)
+        whole = _factor(A, side, spans, levels)
+        if whole[5] < 0:
+            continue
+        for k in range(levels + 1):
+            top = spans[k - 1, 1] if k else 0
+            free, held, AF, L, rows, rank = _factor(A, side, spans, k)
+            for u, v in zip((free, held, AF), whole[:3], strict=True):
+                np.testing.assert_array_equal(u, v)
+            assert L.shape == (top, top) and rank == np.count_nonzero(whole[4] < top)
+            np.testing.assert_array_equal(rows, whole[4][:rank])
+            np.testing.assert_allclose(L[:, :rank], whole[3][:top, :rank], atol=1e-12)
+            partial += 0 < k < levels
+        if not np.any(side):
+            continue
+        factors = made(A, np.zeros(n, dtype=np.int64), spans)
+        first = _factor_at(A, side, spans, factors, 1)
+        assert np.shares_memory(_factor_at(A, side, spans, factors, 1)[3], first[3])
+        assert len(factors) == 2
+        more = _factor_at(A, side, spans, factors, levels)
+        assert len(factors) == (2 if levels == 1 else 3)
+        np.testing.assert_array_equal(more[3], whole[3])
+        assert np.shares_memory(_factor_at(A, side, spans, factors, levels)[3], more[3])
+    assert partial > 20
 
 
 def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:
@@ -438,7 +475,7 @@ def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:
         side[rng.random(n) < 0.2] = -1
         x = rng.uniform(lb, ub)
         x[side < 0] = lb[side < 0]
-        free, _, _, _, rows, rank = _factor(A, side, spans)
+        free, _, _, _, rows, rank = _factor(A, side, spans, len(spans))
         if rank < 0:
             continue
         k = len(spans)  # the posture level: every row above

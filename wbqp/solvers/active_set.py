@@ -26,10 +26,12 @@ a QP backend instead. D is represented in one of two ways:
     A[:, F] = L Q^T, from the Cholesky factor of their Gram matrix A_F A_F^T pivoting
     within each level (`wbqp.kernels.linalg.gram_cholesky`; where a row is within 1e-6 of
     depending on the others there, Householder reflections of A_F's rows, `level_lq`, which
-    tell a small pivot from none), made once for each set of held rates (`_factor_at`);
-    Q stays implicit, Q[:, :t] = A_F[pivot rows]^T L_P^-T). With c the pivots above level
-    k and r its own, D = Q[:, c:], A_k D = L[s:e, c:c+r] (zero beyond), and where every row
-    above has a pivot nu solves L_P^T nu = (Q^T g_F)[:c], a triangular system. A held rate
+    tell a small pivot from none), made once for each set of held rates (`_factor_at`),
+    of the rows a stage reads: its level's and those above (an anchor's, those above only;
+    a quarter of the work where they are half the rows); Q stays implicit, Q[:, :t] =
+    A_F[pivot rows]^T L_P^-T). With c the pivots above level k and r its own, D = Q[:, c:],
+    A_k D = L[s:e, c:c+r] (zero beyond), and where every row above has a pivot nu solves
+    L_P^T nu = (Q^T g_F)[:c], a triangular system. A held rate
     whose multiplier at an undamped level's optimum has the right sign stays held below
     (every point that keeps that level's optimum has it on its bound), so its multiplier
     is not needed again. Where rows above depend on others on F, nu is not unique and the
@@ -499,14 +501,25 @@ def _difference(u: np.ndarray, v: np.ndarray, free: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _factor(
-    A: np.ndarray, side: np.ndarray, spans: np.ndarray
+    A: np.ndarray, side: np.ndarray, spans: np.ndarray, levels: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """`_split`'s free rates F, held ones and A_F, and its LQ factor by levels
-    (`lq_by_levels`): (L, pivot rows, rank). (The Gram matrix is formed anew: all the
-    columns' less the held ones', its rounding would blur which rows depend on others.)"""
+    """`_split`'s free rates F, held ones and A_F, and the LQ factor by levels
+    (`lq_by_levels`) of the rows of A_F's first `levels` levels: (L, pivot rows, rank); a
+    stage reads only those of its level and above (the levels below it add rows to the
+    Gram matrix and to its factor, not to what the stage reads of them). (The Gram matrix
+    is formed anew: all the columns' less the held ones', its rounding would blur which
+    rows depend on others.)"""
     free, held, AF = _split(A, side)
-    L, rows, rank = lq_by_levels(AF, gram(AF), len(free), spans)
+    top = AF[: spans[levels - 1, 1]] if levels else AF[:0]
+    L, rows, rank = lq_by_levels(top, gram(top), len(free), spans[:levels])
     return free, held, AF, L, rows, rank
+
+
+@njit(cache=True)
+def _levels(k: int, anchoring: bool, nlev: int) -> int:
+    """The levels whose rows the stage of level k (its anchor where `anchoring`; k = nlev:
+    the posture level) reads of a factor: those above it, and its own."""
+    return k if anchoring else min(k + 1, nlev)
 
 
 @njit(cache=True)
@@ -546,27 +559,29 @@ def _all(decided: np.ndarray, held: np.ndarray) -> bool:
 
 @njit(cache=True)
 def _factor_at(
-    A: np.ndarray, side: np.ndarray, spans: np.ndarray, made: list[Any]
+    A: np.ndarray, side: np.ndarray, spans: np.ndarray, made: list[Any], levels: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """`_factor` at `side`, or the one made earlier in the search with the same rates held
-    (`made`: (sides, `_factor`) of each, appended to; which bound a rate is on does not
-    change F): a search that comes back to a W, or to its rates with one on its other
-    bound (a rate that leaves its lower bound for its upper, as acceleration windows make),
-    or a stage that guesses one already seen (the W the tick started on, or none held),
-    factors it once."""
+    """`_factor` at `side` of the first `levels` levels, or the one made earlier in the
+    search with the same rates held and at least those levels (`made`: (sides, `_factor`,
+    levels) of each, appended to; which bound a rate is on does not change F): a search
+    that comes back to a W, or to its rates with one on its other bound (a rate that
+    leaves its lower bound for its upper, as acceleration windows make), or a stage that
+    guesses one already seen (the W the tick started on, or none held), factors it once
+    (twice where a stage below needs more levels of it)."""
     for entry in made:
-        if _same_held(entry[0], side):
+        if entry[7] >= levels and _same_held(entry[0], side):
             return entry[1], entry[2], entry[3], entry[4], entry[5], entry[6]
-    free, held, AF, L, rows, rank = _factor(A, side, spans)
-    made.append((side.copy(), free, held, AF, L, rows, rank))
+    free, held, AF, L, rows, rank = _factor(A, side, spans, levels)
+    made.append((side.copy(), free, held, AF, L, rows, rank, levels))
     return free, held, AF, L, rows, rank
 
 
 @njit(cache=True)
 def _unheld(
-    A: np.ndarray, L0: np.ndarray, rows0: np.ndarray, rank0: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    """`_factor_at`'s entry for no rate held, from all the columns' factor L0."""
+    A: np.ndarray, L0: np.ndarray, rows0: np.ndarray, rank0: int, levels: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """`_factor_at`'s entry for no rate held, from all the columns' factor L0 of all the
+    `levels` levels."""
     n = A.shape[1]
     return (
         np.zeros(n, dtype=np.int64),
@@ -576,6 +591,7 @@ def _unheld(
         L0,
         rows0,
         rank0,
+        levels,
     )
 
 
@@ -696,7 +712,9 @@ def _jump(
     for _ in range(JUMP_TRIES):
         if len(new) - np.count_nonzero(new) < c:
             return _unfactored(x, side)
-        free, held, AF, L, rows, rank = _factor_at(A, new, spans, made)
+        free, held, AF, L, rows, rank = _factor_at(
+            A, new, spans, made, _levels(k, anchoring, len(spans))
+        )
         refused = (False, x, side, free, held, AF, L, rows, rank)
         if rank < 0:
             return refused
@@ -842,7 +860,7 @@ def _gram_search(
         if rank >= 0 or len(start) == 0:
             break
         start = np.zeros(0, dtype=np.int64)  # a pivot unclear on the warm start's W: cold
-    made = [(side.copy(), free, held, AF, L, rows, rank)]  # the factors of the W seen so far
+    made = [(side.copy(), free, held, AF, L, rows, rank, nlev)]  # the factors of the W seen
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     tests = len(free) < n and not was_damped  # (where the tick before was damped, this
     safe = tests and rank >= 0 and _safe(L, rows, spans)  # one likely is: no test passes)
@@ -856,7 +874,7 @@ def _gram_search(
     else:  # the dampings are those without bounds
         if len(free) < n:
             L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
-            made.append(_unheld(A, L0, rows0, rank0))
+            made.append(_unheld(A, L0, rows0, rank0, nlev))
         if rank0 < 0:
             return x, side, UNSURE, False
         damping, regular = _damping_of(L0, rows0, spans, n)
@@ -868,6 +886,7 @@ def _gram_search(
     zero = np.zeros(n)
     anchor = zero
     x_above, side_above = x, side  # where the anchor started: the levels above's optimum
+    covered = nlev  # the levels of the factor at hand
     for item in range(2 * nlev + 2):  # level k's anchor (if it needs one), then level k
         k = item // 2
         lam2 = damping[k]
@@ -891,6 +910,7 @@ def _gram_search(
         else:
             lam2 = 0.0
         settled = False
+        needed = _levels(k, anchoring, nlev)  # the levels of a factor the stage reads
         fixed = (A, b, spans, k, anchoring, lam2, target, anchor)  # `_jump`'s, for this stage
         landed = False  # x is the stage's optimum on D (a jump's point): step 1 is nil
         guessing = len(warm) == stages  # try the previous tick's W at the stage's end instead
@@ -901,10 +921,13 @@ def _gram_search(
             jump = _jump(*fixed, x, side, decided, lb, ub, guess, c, made)
             if jump[0]:
                 x, side, free, held, AF, L, rows, rank = jump[1:]
-                landed = True
+                landed, covered = True, needed
         if anchored and not landed:  # from the levels above's optimum, not the anchor's
             x, side = x_above, side_above  # (which holds the rates the least-norm point
-            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made)  # leans on)
+            covered = 0  # leans on)
+        if covered < needed:
+            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made, needed)
+            covered = needed
         for _ in range(MAX_ITERATIONS):
             if rank < 0:
                 return x, side, UNSURE, False
@@ -942,7 +965,7 @@ def _gram_search(
                     if safe:
                         G0 = _with_held(GF, A, held0)
                     L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
-                    made.append(_unheld(A, L0, rows0, rank0))
+                    made.append(_unheld(A, L0, rows0, rank0, nlev))
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE, False
                 mu, tol = _held_multipliers(
@@ -970,9 +993,10 @@ def _gram_search(
                 jump = _jump(*fixed, x, side, decided, lb, ub, warm[row], fewer, made)
                 if jump[0]:
                     x, side, free, held, AF, L, rows, rank = jump[1:]
-                    landed = True
+                    landed, covered = True, needed
                     continue
-            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made)
+            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made, needed)
+            covered = needed
         if not settled:
             status = NOT_SETTLED
         trail[row] = side
