@@ -65,7 +65,7 @@ def kernel_us(modules: list[ModuleType], calls: list[BoundTick]) -> list[np.ndar
     """Each module's best time per call over PASSES passes [us], the modules' passes
     interleaved."""
     for module in modules:
-        module.bounded_hierarchy(*calls[0][0], calls[0][1])  # compiled before timing
+        one_pass(module, calls[:1])  # compiled before timing, in the form timed
     times = np.full((len(modules), len(calls)), np.inf)
     for _ in range(PASSES):
         for i, module in enumerate(modules):

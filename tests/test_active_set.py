@@ -130,10 +130,19 @@ def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray, daqp: bool = Tr
     assert lexicographically_no_worse(x, loose, levels), "daqp"
 
 
+def solve(
+    problem: Problem, warm: np.ndarray, level_by_level: bool = False
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """`bounded_hierarchy` with every argument, the form the tick and the controller's
+    warm-up call (each form of the call compiles a wrapper of its own)."""
+    x, trail, status, damped = bounded_hierarchy(*problem, warm, level_by_level, False)
+    return x, trail, status, damped
+
+
 def assert_rates_of_part_2(problem: Problem, warm: np.ndarray, x: np.ndarray) -> None:
     """x equals part 2's rates (`bounded_hierarchy` level by level) to 1e-7 of its size:
     residuals alone can miss a rate off along a row that nearly depends on the others."""
-    by_levels = bounded_hierarchy(*problem, warm, True)[0]
+    by_levels = solve(problem, warm, True)[0]
     np.testing.assert_allclose(x, by_levels, atol=1e-7 * (1.0 + np.max(np.abs(x))))
 
 
@@ -148,9 +157,9 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
         reference, _, damping = Reference().solve(problem)
         if reference is None:
             continue
-        x, _, status, _ = bounded_hierarchy(*problem, COLD)
+        x, _, status, _ = solve(problem, COLD)
         warm = rng.integers(-1, 2, size=(stages(len(problem[2])), len(x)))
-        x_warm, _, warm_status, _ = bounded_hierarchy(*problem, warm)
+        x_warm, _, warm_status, _ = solve(problem, warm)
         assert status == warm_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
         assert_equal_to_the_cascade(problem, x_warm)
@@ -170,8 +179,8 @@ def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
     assert len(calls) > 20
     warmed = damped = 0
     for problem, warm in calls[1::3]:
-        x, trail, status, _ = bounded_hierarchy(*problem, warm)
-        cold, _, cold_status, _ = bounded_hierarchy(*problem, COLD)
+        x, trail, status, _ = solve(problem, warm)
+        cold, _, cold_status, _ = solve(problem, COLD)
         assert status == cold_status == SETTLED
         assert_equal_to_the_cascade(problem, x)
         assert_equal_to_the_cascade(problem, cold)
@@ -259,12 +268,12 @@ def test_an_unseen_reach_settles_in_the_gram_search_and_equals_part_2(
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
         x, final, status, _ = _gram_search(A, b, spans, xp, lb, ub, warm, trail, False)
         assert status == SETTLED
-        by_levels, _, by_levels_status, _ = bounded_hierarchy(*problem, warm, True)
+        by_levels, _, by_levels_status, _ = solve(problem, warm, True)
         assert by_levels_status == SETTLED
         np.testing.assert_allclose(np.clip(x, lb, ub), by_levels, atol=1e-7)
         hard = any(pivot_unclear(A, side, spans) for side in [*warm[-1:], final])
         if hard or j % 5 == 0:
-            cold, _, cold_status, _ = bounded_hierarchy(*problem, COLD)
+            cold, _, cold_status, _ = solve(problem, COLD)
             assert cold_status == SETTLED
             np.testing.assert_allclose(np.clip(x, lb, ub), cold, atol=1e-7)
             assert_equal_to_the_cascade(problem, cold, daqp=False)
@@ -294,7 +303,7 @@ def test_the_recorded_calls_start_where_the_compiled_tick_starts(name: str) -> N
         else:
             assert not np.any(warm)
             none += 1
-        left = bounded_hierarchy(*problem, warm)[1]
+        left = solve(problem, warm)[1]
     assert chained > 20 and cold > 0 and chained + cold + none == len(calls)
 
 
@@ -515,7 +524,7 @@ def test_the_two_searches_agree() -> None:
             assert status == UNSURE
         if status == UNSURE:
             continue
-        reference, _, reference_status, reference_damps = bounded_hierarchy(*problem, COLD, True)
+        reference, _, reference_status, reference_damps = solve(problem, COLD, True)
         assert status == reference_status == SETTLED
         x = np.clip(x, lb, ub)
         _, levels, damping = Reference().solve(problem)
@@ -548,8 +557,8 @@ def test_a_cold_start_from_the_crossed_bounds_changes_nothing_but_the_path(name:
         cold_start(x_free, lb, ub, trail)
         crossed = np.where(x_free < lb, -1, 0) + np.where(x_free > ub, 1, 0)
         assert np.all(trail == crossed) and np.any(crossed)
-        x, _, status, _ = bounded_hierarchy(*problem, trail)
-        cold, _, cold_status, _ = bounded_hierarchy(*problem, COLD)
+        x, _, status, _ = solve(problem, trail)
+        cold, _, cold_status, _ = solve(problem, COLD)
         assert status == cold_status == SETTLED
         np.testing.assert_allclose(x, cold, atol=1e-9)
         seen += 1
@@ -567,7 +576,7 @@ def test_the_projection_is_not_tried_after_a_damped_tick() -> None:
     ends = np.array([3, 6])
     lb, ub = np.full(n, -1e3), np.full(n, 1e3)
     B, c1 = np.zeros((6, 0)), np.zeros(0, dtype=np.int64)
-    x, trail, status, damped = bounded_hierarchy(A, b, ends, xp, lb, ub, COLD)
+    x, trail, status, damped = solve((A, b, ends, xp, lb, ub), COLD)
     assert status == SETTLED and not damped
     for before in (False, True):
         kept = trail.copy()
@@ -590,10 +599,10 @@ def test_the_tick_after_a_damped_one_gets_the_same_rates_bit_for_bit() -> None:
     damped = undamped = 0
     for j in range(300):
         problem = random_problem(rng, damped=j % 2 == 0)
-        warm = bounded_hierarchy(*problem, COLD)[1]
+        warm = solve(problem, COLD)[1]
         if not np.any(warm[-1]):  # (no rate held at the start: no test to skip)
             continue
-        first = bounded_hierarchy(*problem, warm)
+        first = solve(problem, warm)
         after = bounded_hierarchy(*problem, warm, False, True)
         assert first[2] == after[2] and first[3] == after[3]
         assert np.array_equal(first[0], after[0]) and np.array_equal(first[1], after[1])
@@ -640,7 +649,7 @@ def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum()
         if reference is None or not np.all(np.isfinite(reference)):
             continue
         for level_by_level in (False, True):
-            x, _, status, _ = bounded_hierarchy(*problem, COLD, level_by_level)
+            x, _, status, _ = solve(problem, COLD, level_by_level)
             assert status == SETTLED
             assert lexicographically_no_worse(x, reference, levels)
         checked += 1
