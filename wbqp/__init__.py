@@ -8,12 +8,15 @@ limits to it.
 import hashlib
 import importlib
 import os
+import shutil
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numba
 
 __version__ = "0.1.0"
+CACHE_UNUSED_DAYS = 30.0  # [days] another state's kernel cache unused this long is removed
 
 
 def _numba_cache_dir() -> str:
@@ -27,8 +30,32 @@ def _numba_cache_dir() -> str:
     return str(Path(base) / "wbqp" / f"numba-{digest.hexdigest()[:16]}")
 
 
+def _prune_kernel_caches(current: Path, now: float) -> None:
+    """Mark `current`, the kernel cache folder of this state of wbqp's sources, used at `now`
+    [s since the epoch] (its `used` file's time), and remove its siblings (those of other
+    states, about 200 MB each) unused for CACHE_UNUSED_DAYS: by their own `used` file, or
+    their folder's time where they have none. Best effort: a folder that cannot be read or
+    removed is left as it is, and the run goes on."""
+    try:
+        current.mkdir(parents=True, exist_ok=True)
+        (current / "used").touch()
+        os.utime(current / "used", (now, now))
+        siblings = [p for p in current.parent.glob("numba-*") if p != current and p.is_dir()]
+    except OSError:
+        return
+    for folder in siblings:
+        try:
+            marker = folder / "used"
+            used = (marker if marker.exists() else folder).stat().st_mtime
+        except OSError:
+            continue
+        if now - used > CACHE_UNUSED_DAYS * 86400.0:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
 if not os.environ.get("NUMBA_CACHE_DIR"):
     numba.config.CACHE_DIR = _numba_cache_dir()  # type: ignore[attr-defined]
+    _prune_kernel_caches(Path(numba.config.CACHE_DIR), time.time())  # type: ignore[attr-defined]
 
 # The public API (docs/api.md), loaded on first use: `import wbqp` stays light (the
 # command installs its signal handlers before pinocchio and the kernels load).
