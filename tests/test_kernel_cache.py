@@ -39,6 +39,7 @@ def state(root: Path, name: str, used_days: float | None, now: float = NOW) -> P
 def test_other_states_unused_for_the_limit_are_removed_and_the_rest_kept(tmp_path: Path) -> None:
     root = tmp_path / "wbqp"
     current = root / "numba-current"
+    current.mkdir(parents=True)
     old = state(root, "numba-old", CACHE_UNUSED_DAYS + 0.5)
     unmarked = state(root, "numba-unmarked", None)
     recent = state(root, "numba-recent", CACHE_UNUSED_DAYS - 0.5)
@@ -55,30 +56,35 @@ def test_other_states_unused_for_the_limit_are_removed_and_the_rest_kept(tmp_pat
     assert other.exists() and lone.exists()
 
 
-def test_an_unwritable_cache_place_raises_nothing(tmp_path: Path) -> None:
-    """Where the folder cannot be made (a file stands in its parent's place), nothing is
-    raised and nothing touched: numba's first write there fails, and the command names the
-    folder (tests/test_cli_contract.py)."""
+def test_an_unreadable_cache_place_raises_nothing(tmp_path: Path) -> None:
+    """Where the folder's place cannot be read (a file stands in its parent's place),
+    nothing is raised and nothing touched: numba's first write there fails, and the
+    command names the folder (tests/test_cli_contract.py)."""
     (tmp_path / "wbqp").write_text("not a folder")
     _prune_kernel_caches(tmp_path / "wbqp" / "numba-current", NOW)
     assert (tmp_path / "wbqp").read_text() == "not a folder"
 
 
+def imported(cache: Path) -> Path:
+    """`import wbqp` in a process of its own with XDG_CACHE_HOME = cache and no
+    NUMBA_CACHE_DIR: the kernel cache folder it chose."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["XDG_CACHE_HOME"] = str(cache)
+    script = "import numba, wbqp; print(numba.config.CACHE_DIR)"
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env, check=True
+    )
+    return Path(out.stdout.strip())
+
+
 def test_import_marks_its_own_folder_and_removes_a_stale_one(tmp_path: Path) -> None:
-    """`import wbqp` without NUMBA_CACHE_DIR, in a process of its own."""
+    """An import that compiles nothing makes no folder; once numba has made it, an import
+    marks it used, and a stale sibling goes at either."""
     now = time.time()
     stale = state(tmp_path / "wbqp", "numba-0000000000000000", CACHE_UNUSED_DAYS + 1, now)
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["XDG_CACHE_HOME"] = str(tmp_path)
-    own = Path(
-        subprocess.run(
-            [sys.executable, "-c", "import numba, wbqp; print(numba.config.CACHE_DIR)"],
-            capture_output=True,
-            text=True,
-            env=env,
-            check=True,
-        ).stdout.strip()
-    )
+    own = imported(tmp_path)
     assert own.parent == tmp_path / "wbqp" and own.name.startswith("numba-")
+    assert not own.exists() and not stale.exists()
+    own.mkdir()
+    assert imported(tmp_path) == own
     assert abs((own / "used").stat().st_mtime - now) < 60.0
-    assert not stale.exists()

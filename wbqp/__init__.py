@@ -32,14 +32,14 @@ def _numba_cache_dir() -> str:
 
 def _prune_kernel_caches(current: Path, now: float) -> None:
     """Mark `current`, the kernel cache folder of this state of wbqp's sources, used at `now`
-    [s since the epoch] (its `used` file's time), and remove its siblings (those of other
-    states, about 200 MB each) unused for CACHE_UNUSED_DAYS: by their own `used` file, or
-    their folder's time where they have none. Best effort: a folder that cannot be read or
-    removed is left as it is, and the run goes on."""
+    [s since the epoch] (its `used` file's time; numba makes the folder at its first
+    compile), and remove its siblings (those of other states, about 200 MB each) unused for
+    CACHE_UNUSED_DAYS: by their own `used` file, or their folder's time where they have
+    none. Best effort: a folder that cannot be read or removed is left as it is."""
     try:
-        current.mkdir(parents=True, exist_ok=True)
-        (current / "used").touch()
-        os.utime(current / "used", (now, now))
+        if current.is_dir():
+            (current / "used").touch()
+            os.utime(current / "used", (now, now))
         siblings = [p for p in current.parent.glob("numba-*") if p != current and p.is_dir()]
     except OSError:
         return
