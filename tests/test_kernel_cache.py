@@ -1,6 +1,6 @@
 """The compiled kernels' cache (wbqp/__init__.py): a folder per state of wbqp's sources under
-$XDG_CACHE_HOME/wbqp, marked used at each import; the other states' folders, about 200 MB
-each, removed once unused for CACHE_UNUSED_DAYS."""
+$XDG_CACHE_HOME/wbqp, marked used at each import once numba has made it; the other states'
+folders, tens of MB each, removed once unused for CACHE_UNUSED_DAYS."""
 
 from __future__ import annotations
 

@@ -33,7 +33,7 @@ def _numba_cache_dir() -> str:
 def _prune_kernel_caches(current: Path, now: float) -> None:
     """Mark `current`, the kernel cache folder of this state of wbqp's sources, used at `now`
     [s since the epoch] (its `used` file's time; numba makes the folder at its first
-    compile), and remove its siblings (those of other states, about 200 MB each) unused for
+    compile), and remove its siblings (those of other states, tens of MB each) unused for
     CACHE_UNUSED_DAYS: by their own `used` file, or their folder's time where they have
     none. Best effort: a folder that cannot be read or removed is left as it is."""
     try:
