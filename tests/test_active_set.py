@@ -135,8 +135,7 @@ def solve(
 ) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """`bounded_hierarchy` with every argument, the form the tick and the controller's
     warm-up call (each form of the call compiles a wrapper of its own)."""
-    x, trail, status, damped = bounded_hierarchy(*problem, warm, level_by_level, False)
-    return x, trail, status, damped
+    return bounded_hierarchy(*problem, warm, level_by_level, False)
 
 
 def assert_rates_of_part_2(problem: Problem, warm: np.ndarray, x: np.ndarray) -> None:
