@@ -166,8 +166,9 @@ def compiled_tick(
             if not k.active_set:
                 k.trail[:] = 0  # the cascade leaves no warm start
                 return CASCADE, q, 0
-            x, trail, settled, damped = bounded_hierarchy(
-                A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail, False, k.damped[0]
+            by_levels = bool(False)  # noqa: UP018 (the Python callers' type: a literal False
+            x, trail, settled, damped = bounded_hierarchy(  # would compile the search again)
+                A, b, index[:N_SLOTS], x_posture, lb, ub, k.trail, by_levels, k.damped[0]
             )
             k.trail[:] = trail  # the next tick's warm start, and whether it was damped
             k.damped[0] = damped and settled == SETTLED

@@ -1036,23 +1036,24 @@ def _level_by_level(
     status = SETTLED
     previous = -1.0  # the damping of the level before (-1: none)
     zero = np.zeros(n)
+    norm = bool(True)  # noqa: UP018 (`_level`'s flag not a literal: compiled once, not twice)
     for k in range(1, len(chain)):
         start, end = spans[k]
         lam2 = damping[k]
         if (  # the anchor: the least-norm optimum so far
             lam2 > 0.0
             and previous == 0.0
-            and not _level(np.eye(0), zero, 0.0, x, chain[k], lb, ub, side, True, chain[k], zero)
+            and not _level(np.eye(0), zero, 0.0, x, chain[k], lb, ub, side, norm, chain[k], zero)
         ):
             status = NOT_SETTLED
         anchor = zero if previous < 0.0 else x.copy()
         Ak = np.ascontiguousarray(A[start:end])
         if not _level(
-            Ak, b[start:end], lam2, x, chain[k], lb, ub, side, False, products[k], anchor
+            Ak, b[start:end], lam2, x, chain[k], lb, ub, side, not norm, products[k], anchor
         ):
             status = NOT_SETTLED
         previous = lam2
-    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, True, Z, zero):
+    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, norm, Z, zero):
         status = NOT_SETTLED  # the posture level: A = I, undamped, the last
     return x, side, status, max(damping) > 0.0
 
