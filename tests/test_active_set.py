@@ -259,7 +259,9 @@ def test_an_unseen_reach_settles_in_the_gram_search_and_equals_part_2(
     left, right, limited = UNSEEN_REACHES[name]
     task = tmp_path / f"{name}.yaml"
     task.write_text(reach_task(name, np.array(left), np.array(right), limited))
-    calls = bound_ticks(task, 20.0, 2.0) if limited else bound_ticks(task)
+    calls = bound_ticks(task)  # (the task file's limits)
+    windows = any(np.any(p[4] > 0.0) or np.any(p[5] < 0.0) for p, _ in calls)
+    assert windows == limited  # (only acceleration limits make a window that excludes 0)
     unclear = damped = 0
     for j, (problem, warm) in enumerate(calls):
         A, b, ends, xp, lb, ub = problem

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from wbqp.controller import Controller
+from wbqp.controller import Controller, qp_options
 from wbqp.kinematics import LWA
 from wbqp.record import Measures, RunRecord, summary
 from wbqp.robot import Robot
@@ -95,14 +95,21 @@ def reach_task(name: str, left: np.ndarray, right: np.ndarray, limited: bool) ->
     )
 
 
-def bound_ticks(path: Path, acceleration: float = 0.0, braking: float = 20.0) -> list[BoundTick]:
+def bound_ticks(
+    path: Path, acceleration: float | None = None, braking: float | None = None
+) -> list[BoundTick]:
     """The active set's calls over a run of a task file, as the compiled tick makes them:
     each problem (A, b, level ends, x_posture, lb, ub) with its warm start, on every tick
     the hierarchy without bounds does not end (`projection_first`: the bounds bind, or
-    did the tick before, or the hierarchy is damped); `acceleration`, `braking` the
-    limits' a_max [rad/s^2]."""
+    did the tick before, or the hierarchy is damped). The QP is the task file's
+    (`qp_options`); `acceleration`, `braking` [rad/s^2], where given, replace its limits'."""
     task, robot = load_task(path)
-    solver = RecordingQpSolver(robot, acceleration_limit=acceleration, braking=braking)
+    options = qp_options(task)
+    if acceleration is not None:
+        options["acceleration_limit"] = acceleration
+    if braking is not None:
+        options["braking"] = braking
+    solver = RecordingQpSolver(robot, **options)
     ctl = Controller.of_task(task, robot, "qp", backend=solver)
     q = ctl.q0
     for _ in range(ctl.n_ticks or 0):

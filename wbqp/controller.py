@@ -50,6 +50,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -113,22 +114,26 @@ def _check_number(
         raise ArgumentError(name, repr(value), f"{what} in {bounds}")
 
 
+def qp_options(task: TaskFile) -> dict[str, Any]:
+    """`QpSolver`'s keyword arguments from the task file's `limits` and `qp`."""
+    return {
+        "backend": task.qp.backend,
+        "position_limits": task.limits.position,
+        "velocity_limits": task.limits.velocity,
+        "acceleration_limit": task.limits.acceleration,
+        "braking": task.limits.braking,
+        "posture_gain": task.qp.posture_gain,
+        "unconstrained_first": task.qp.unconstrained_first,
+        "warm_start": task.qp.warm_start,
+    }
+
+
 def make_solver(name: str, robot: Robot, task: TaskFile) -> Solver:
     """The solver `name` (qp, fsem, placo) configured by the task file."""
     if name == "fsem":
         return FsemSolver(robot)
     if name == "qp":
-        return QpSolver(
-            robot,
-            backend=task.qp.backend,
-            position_limits=task.limits.position,
-            velocity_limits=task.limits.velocity,
-            acceleration_limit=task.limits.acceleration,
-            braking=task.limits.braking,
-            posture_gain=task.qp.posture_gain,
-            unconstrained_first=task.qp.unconstrained_first,
-            warm_start=task.qp.warm_start,
-        )
+        return QpSolver(robot, **qp_options(task))
     if name == "placo":
         from wbqp.solvers.placo_peer import PlacoSolver
 
