@@ -164,24 +164,11 @@ def check(s: dict[str, Any], solver: str) -> list[str]:
 
 
 def run_timed(task: TaskFile, robot: Robot, solver: str, **qp: Any) -> RunRecord:
-    """One timed run of wbqp's `solver` on the task (the QP with the task's limits and the
-    options `qp`)."""
+    """One timed run of wbqp's `solver` on the task (the QP the task file configures,
+    `qp_options`, the options `qp` replacing its own)."""
     if solver != "qp":
         return run(task, robot, solver)
-    limits = task.limits
-    return run(
-        task,
-        robot,
-        "qp",
-        solver=QpSolver(
-            robot,
-            position_limits=limits.position,
-            velocity_limits=limits.velocity,
-            acceleration_limit=limits.acceleration,
-            braking=limits.braking,
-            **qp,
-        ),
-    )
+    return run(task, robot, "qp", solver=QpSolver(robot, **(qp_options(task) | qp)))
 
 
 def timed_figures(rec: RunRecord, solver: str) -> tuple[dict[str, Any], list[str]]:
