@@ -32,9 +32,9 @@ from wbqp.controller import Controller, qp_options
 from wbqp.kinematics import LWA
 from wbqp.record import Measures, RunRecord, summary
 from wbqp.robot import Robot
-from wbqp.robot_config import models_share
 from wbqp.run import run
 from wbqp.solvers.backends import available_backends
+from wbqp.solvers.placo_peer import WEIGHTS, placo_stack
 from wbqp.solvers.qp import QpSolver
 from wbqp.taskfile import TaskFile, load_task
 from wbqp.types import FEET, HANDS, LIMBS, FloatArray, IntArray
@@ -231,34 +231,11 @@ def time_floor(robot: Robot, q: np.ndarray, ticks: int) -> dict[str, float]:
 
 def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, float], list[str]]:
     """placo's own loop on the references of a wbqp run of the same task (see module doc)."""
-    import placo
-
-    os.environ.setdefault("ROS_PACKAGE_PATH", str(models_share()))
     reference = run(task, robot, "fsem")  # where the references come from (not timed)
-    sc = reference.scenario
     results, problems = [], []
     for _ in range(repeats):
-        wrapper = placo.RobotWrapper(str(robot.urdf_path), placo.Flags.ignore_collisions)
-        solver = placo.KinematicsSolver(wrapper)
-        solver.enable_joint_limits(task.limits.position)
-        solver.enable_velocity_limits(task.limits.velocity)
-        solver.dt = task.dt
-        for joint in robot.locked_joints:
-            solver.mask_dof(joint)
-        wrapper.state.q = robot.to_full(robot.q_nominal)
-        wrapper.update_kinematics()
-        frames = {
-            limb: solver.add_frame_task(robot.limbs[limb].end_frame, np.eye(4)) for limb in LIMBS
-        }
-        com = solver.add_com_task(np.zeros(3))
-        com.configure("com", "soft", 1e3)
-        body = solver.add_orientation_task(robot.config.body_frame, np.eye(3))
-        body.configure("body", "soft", 1e3)
-        posture = solver.add_joints_task()
-        joints = [robot.model.names[j] for j in range(2, robot.model.njoints)]
-        posture.set_joints(dict(zip(joints, robot.q_nominal[7:], strict=True)))
-        posture.configure("posture", "soft", 1e-6)
-        body.R_world_frame = pin.XYZQUATToSE3(robot.q_nominal[:7]).rotation
+        stack = placo_stack(robot, task)
+        wrapper, solver, frames, com = stack.wrapper, stack.solver, stack.frames, stack.com
         T = len(reference.q)
         times = np.zeros(T - 1)
         drift = 0.0
@@ -277,12 +254,12 @@ def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, fl
                     held.pop(limb, None)
                     T_target = wrapper.get_T_world_frame(robot.limbs[limb].end_frame)
                     T_target[:3, 3] = targets[limb]
-                    task_.configure(limb, "soft", 1.0)
+                    task_.configure(limb, "soft", WEIGHTS["target"])
                     task_.T_world_frame = T_target
                 else:  # a foot or hand with no target: held where it is
                     if limb not in held:
                         held[limb] = wrapper.get_T_world_frame(robot.limbs[limb].end_frame)
-                    task_.configure(limb, "soft", 1e2 if limb in HANDS else 1.0)
+                    task_.configure(limb, "soft", WEIGHTS["held" if limb in HANDS else "target"])
                     task_.T_world_frame = held[limb]
             com.target_world = reference.com_ref[k + 1]
             solver.solve(True)
@@ -293,7 +270,6 @@ def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, fl
                 drift = max(drift, float(np.linalg.norm(now[:3, 3] - held[limb][:3, 3])))
         results.append(stats(times))
         problems = [f"support drift {drift:.2e} m"] if drift > 1e-6 else []
-    del sc
     return best(results), problems
 
 

@@ -11,6 +11,8 @@ targets 1, posture 1e-6 (its task asks for the whole posture error each tick, so
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -21,7 +23,7 @@ from wbqp.robot import Robot
 from wbqp.robot_config import models_share
 from wbqp.solvers import Solution
 from wbqp.taskfile import TaskFile
-from wbqp.types import HANDS, LIMBS
+from wbqp.types import HANDS, LIMBS, LimbName
 
 WEIGHTS = {"balance": 1e3, "held": 1e2, "target": 1.0, "posture": 1e-6}
 
@@ -34,34 +36,57 @@ def _ahead(placement: pin.SE3, twist: np.ndarray, dt: float) -> np.ndarray:
     return T
 
 
+@dataclass
+class PlacoStack:
+    """placo's solver on the robot with wbqp's stack as its tasks, at the nominal pose: a
+    frame task per limb (configured each tick), the CoM and the body orientation soft at
+    WEIGHTS["balance"], the posture at WEIGHTS["posture"]; the task file's joint and
+    velocity limits, its dt, the robot's locked joints masked."""
+
+    wrapper: Any  # placo.RobotWrapper
+    solver: Any  # placo.KinematicsSolver
+    frames: dict[LimbName, Any]  # limb -> placo.FrameTask
+    com: Any  # placo.CoMTask
+    body: Any  # placo.OrientationTask
+    posture: Any  # placo.JointsTask
+
+
+def placo_stack(robot: Robot, task: TaskFile) -> PlacoStack:
+    """The `PlacoStack` of `robot` for `task` (for `PlacoSolver` and `wbqp.bench`)."""
+    import placo  # heavy: only when asked for
+
+    os.environ.setdefault("ROS_PACKAGE_PATH", str(models_share()))  # placo loads meshes
+    wrapper = placo.RobotWrapper(str(robot.urdf_path), placo.Flags.ignore_collisions)
+    solver = placo.KinematicsSolver(wrapper)
+    solver.enable_joint_limits(task.limits.position)
+    solver.enable_velocity_limits(task.limits.velocity)
+    solver.dt = task.dt
+    for joint in robot.locked_joints:
+        solver.mask_dof(joint)
+    wrapper.state.q = robot.to_full(robot.q_nominal)
+    wrapper.update_kinematics()
+    frames = {limb: solver.add_frame_task(robot.limbs[limb].end_frame, np.eye(4)) for limb in LIMBS}
+    com = solver.add_com_task(np.zeros(3))
+    com.configure("com", "soft", WEIGHTS["balance"])
+    body = solver.add_orientation_task(robot.config.body_frame, np.eye(3))
+    body.configure("body", "soft", WEIGHTS["balance"])
+    body.R_world_frame = pin.XYZQUATToSE3(robot.q_nominal[:7]).rotation
+    posture = solver.add_joints_task()
+    posture.configure("posture", "soft", WEIGHTS["posture"])
+    joints = [robot.model.names[j] for j in range(2, robot.model.njoints)]
+    posture.set_joints(dict(zip(joints, robot.q_nominal[7:], strict=True)))
+    return PlacoStack(wrapper, solver, frames, com, body, posture)
+
+
 class PlacoSolver:
     name = "placo"
 
     def __init__(self, robot: Robot, task: TaskFile) -> None:
-        import placo  # heavy: only when asked for
-
-        os.environ.setdefault("ROS_PACKAGE_PATH", str(models_share()))  # placo loads meshes
         self.robot = robot
-        self.wrapper = placo.RobotWrapper(str(robot.urdf_path), placo.Flags.ignore_collisions)
-        self.solver = placo.KinematicsSolver(self.wrapper)
-        solver = self.solver
-        solver.enable_joint_limits(task.limits.position)
-        solver.enable_velocity_limits(task.limits.velocity)
-        solver.dt = task.dt
-        for joint in robot.locked_joints:
-            solver.mask_dof(joint)
-        self.frames = {
-            limb: solver.add_frame_task(robot.limbs[limb].end_frame, np.eye(4)) for limb in LIMBS
-        }
-        self.com = solver.add_com_task(np.zeros(3))
-        self.com.configure("com", "soft", WEIGHTS["balance"])
-        self.body = solver.add_orientation_task(robot.config.body_frame, np.eye(3))
-        self.body.configure("body", "soft", WEIGHTS["balance"])
-        self.still = {hand: solver.add_joints_task() for hand in HANDS}
-        self.posture = solver.add_joints_task()
-        self.posture.configure("posture", "soft", WEIGHTS["posture"])
-        joints = [robot.model.names[j] for j in range(2, robot.model.njoints)]
-        self.posture.set_joints(dict(zip(joints, robot.q_nominal[7:], strict=True)))
+        stack = placo_stack(robot, task)
+        self.wrapper, self.solver, self.frames = stack.wrapper, stack.solver, stack.frames
+        self.com, self.body, self.posture = stack.com, stack.body, stack.posture
+        self.still = {hand: self.solver.add_joints_task() for hand in HANDS}
         self._v_idx = robot.velocity_index_in_full()
 
     def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
