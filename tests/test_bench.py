@@ -9,6 +9,7 @@ import pytest
 
 from wbqp.bench import (
     WARMUP,
+    best,
     check,
     each_tick_best,
     run_timed,
@@ -96,3 +97,22 @@ def test_split_stats_part_the_ticks_by_active_bounds() -> None:
     assert parts["bounds_active"]["tick_us_median"] == pytest.approx(500.0)
     assert parts["all"]["ticks"] == 40 and parts["all"]["tick_us_median"] == pytest.approx(20.0)
     assert parts["all"]["tick_us_max"] == pytest.approx(500.0)
+
+
+def test_best_keeps_each_part_from_the_repeat_where_it_is_fastest() -> None:
+    """A slow spell on the stretch of bound ticks of the repeat with the best median over
+    all ticks does not stand for the bound ticks: each part comes from its best repeat."""
+    import numpy as np
+
+    active = np.concatenate([np.zeros(WARMUP + 70, dtype=int), np.full(10, 2)])
+    fast_free = np.concatenate([np.full(WARMUP + 70, 2e-5), np.full(10, 9e-5)])  # a slow spell
+    fast_bound = np.concatenate([np.full(WARMUP + 70, 3e-5), np.full(10, 4e-5)])
+    repeats = []
+    for ticks in (fast_free, fast_bound):
+        repeats.append(stats(ticks) | split_stats(ticks, active))
+    kept = best(repeats)
+    assert kept["tick_us_median"] == pytest.approx(20.0)  # the first repeat's, overall
+    assert kept["all"] == repeats[0]["all"] and kept["bounds_free"] == repeats[0]["bounds_free"]
+    assert kept["bounds_active"] == repeats[1]["bounds_active"]
+    assert kept["bounds_active"]["tick_us_median"] == pytest.approx(40.0)
+    assert best([{"tick_us_median": 2.0}, {"tick_us_median": 1.0}]) == {"tick_us_median": 1.0}
