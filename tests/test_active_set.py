@@ -655,3 +655,39 @@ def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum()
             assert lexicographically_no_worse(x, reference, levels)
         checked += 1
     assert checked > 40
+
+
+def test_an_anchor_guessed_with_no_rate_held_next_holds_the_bounds_held_above() -> None:
+    """An anchor the tick before did not solve is guessed with no rate held (`_jump`, on a
+    damping's first tick). Where that least-norm point crosses bounds, the next try holds
+    them and every rate the levels above's optimum holds (`side`): a jump that lands
+    after the first try holds all of those, and its point keeps the rows above and the
+    bounds."""
+    rng = np.random.default_rng(3)
+    later = 0
+    for _ in range(400):
+        A, b, ends, _, lb, ub = random_problem(rng)
+        n, spans = A.shape[1], _spans(ends)
+        if len(spans) < 2:
+            continue
+        k = int(rng.integers(1, len(spans)))  # the anchor of level k: the levels above held
+        side = np.zeros(n, dtype=np.int64)
+        side[rng.random(n) < 0.3] = -1
+        x = rng.uniform(lb, ub)
+        x[side < 0] = lb[side < 0]
+        _, _, _, _, rows, rank = _factor(A, side, spans, k)
+        if rank < 0:
+            continue
+        c = _stage(rows, spans, k, True, A.shape[0])[2]
+        zero, none = np.zeros(n), np.zeros(n, dtype=np.int64)
+        args = (A, b, spans, k, True, 0.0, zero, zero, x, side, lb >= ub, lb, ub, none, c)
+        found, point, held = _jump(*args, made(A, side, spans))[:3]
+        if not found or not np.any(held):  # (refused, or the least-norm point within bounds)
+            continue
+        assert np.all(held[side != 0] != 0)  # (on the bound the point crossed, if it did)
+        s = spans[k, 0]
+        above = A[:s] @ x
+        np.testing.assert_allclose(A[:s] @ point, above, atol=1e-9 * (1 + np.max(np.abs(above))))
+        assert np.all(point >= lb - 1e-12) and np.all(point <= ub + 1e-12)
+        later += 1
+    assert later > 20

@@ -66,10 +66,11 @@ active set moved little since the previous tick (on acceleration windows, 17 fac
 tick -> 3). An anchor the previous tick did not need (its level was not damped) is
 guessed with no rate held: the least-norm point is seldom on a bound (on the hands out of
 reach, 420 -> 413 factors over its 240 ticks; 10 -> 6 on the tick where the damping
-starts). A damped level whose jump does not land starts from where its anchor started
-(the levels above's optimum, on its W), not from the anchor: the least-norm point leans
-on many bounds (with acceleration windows, on most of them), which the damped level
-then releases a few at a time, a factor each.
+starts); where it crosses some, the second try holds them and the rates the levels
+above's optimum holds (`_jump`). A damped level whose jump does not land starts from
+where its anchor started (the levels above's optimum, on its W), not from the anchor: the
+least-norm point leans on many bounds (with acceleration windows, on most of them), which
+the damped level then releases a few at a time, a factor each.
 """
 
 from __future__ import annotations
@@ -694,6 +695,9 @@ def _jump(
     ones as in `side`), the levels above kept at what they achieve at x: x' on the held
     bounds, then Q[:, :c] y with L_P y = A_P (x - x') puts the pivot rows above back, then
     step 1 in D. Where that point leaves some free rates' bounds, they join the held ones
+    (and, for an anchor guessed with no rate held, the rates `side` holds: the least-norm
+    point leans on the bounds that the levels above's optimum holds as well: 14 -> 7
+    factors where the damping starts on seed 17's reach_15, 16 -> 5 on seed 13's reach_7)
     and it is tried again, up to JUMP_TRIES times. Returns whether a point was found (not
     where the guess is `side`) within the bounds with every row above back to JUMP_TOL,
     it, its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows and rank
@@ -701,6 +705,7 @@ def _jump(
     fewer than c rates free is refused before its factor: F lies within its free rates and
     the rates it moves onto a bound, so those moves span a direction of the rows above that
     its free rates cannot, and the rows cannot come back unless the moves cancel along it."""
+    onset = anchoring and not np.any(guess)  # an anchor the tick before did not solve
     new = guess.copy()
     for i in range(len(new)):
         if decided[i] or lb[i] >= ub[i]:
@@ -743,6 +748,10 @@ def _jump(
             if x_new[i] < lb[i] - BOUND_TOL or x_new[i] > ub[i] + BOUND_TOL:
                 new[i] = -1 if x_new[i] < lb[i] else 1
                 within = False
+        if not within and onset:  # the next try holds the levels above's rates too
+            for i in range(len(new)):
+                if new[i] == 0:
+                    new[i] = side[i]
         if within:
             for i in free:
                 x_new[i] = min(max(x_new[i], lb[i]), ub[i])
