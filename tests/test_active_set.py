@@ -13,12 +13,14 @@ from numba.typed import List
 from wbqp.bench import bound_ticks, reach_task
 from wbqp.kernels.linalg import gram, gram_cholesky, level_lq, lq_by_levels
 from wbqp.solvers.active_set import (
+    FREE_SHARE,
     SETTLED,
     UNSURE,
     _factor,
     _factor_at,
     _gram_search,
     _jump,
+    _onset_guess,
     _released,
     _spans,
     _stage,
@@ -691,3 +693,46 @@ def test_an_anchor_guessed_with_no_rate_held_next_holds_the_bounds_held_above() 
         assert np.all(point >= lb - 1e-12) and np.all(point <= ub + 1e-12)
         later += 1
     assert later > 20
+
+
+def test_an_onset_guess_that_would_hold_too_many_keeps_the_freest_crossed_rates() -> None:
+    """`_onset_guess` where the crossed rates and the levels above's would leave fewer free
+    rates than the pivots above: it holds every rate the levels above hold, and of the
+    crossed ones only those the rows above leave at least FREE_SHARE free (their part off
+    the row space of A[:s], squared: SVD here), the freest first, as many as leave c free."""
+    rng = np.random.default_rng(13)
+    trimmed = 0
+    for _ in range(300):
+        A, _, ends, _, _, _ = random_problem(rng)
+        n, spans = A.shape[1], _spans(ends)
+        if len(spans) < 2:
+            continue
+        k = int(rng.integers(1, len(spans)))
+        none = np.zeros(n, dtype=np.int64)
+        free, _, AF, L, rows, rank = _factor(A, none, spans, k)
+        if rank < 0:
+            continue
+        s, c = spans[k, 0], _stage(rows, spans, k, True, A.shape[0])[2]
+        side = np.where(rng.random(n) < 0.2, -1, 0)
+        crossed = np.where(rng.random(n) < 0.7, rng.choice([-1, 1], n), 0)
+        new = crossed.copy()
+        _onset_guess(AF, L, rows, free, c, side, new)
+        assert np.all(new[side != 0] != 0)  # (on the bound crossed, if crossed)
+        if np.sum((crossed == 0) & (side == 0)) >= c:  # (room for all: all held)
+            assert np.all(new[crossed != 0] != 0)
+            continue
+        _, sv, Vt = np.linalg.svd(A[:s])
+        basis = Vt[: int(np.sum(sv > 1e-10 * sv[0]))]
+        share = 1.0 - np.sum(basis**2, axis=0)  # each rate's part off the rows above
+        candidates = np.flatnonzero((crossed != 0) & (side == 0))
+        kept = candidates[new[candidates] != 0]
+        dropped = candidates[new[candidates] == 0]
+        assert np.all(new[kept] == crossed[kept])
+        assert np.all(share[kept] >= FREE_SHARE - 1e-9)
+        room = n - c - int(np.count_nonzero(side))
+        assert len(kept) == min(max(room, 0), int(np.sum(share[candidates] >= FREE_SHARE - 1e-9)))
+        passed_over = dropped[share[dropped] >= FREE_SHARE - 1e-9]  # (no room left for them)
+        if len(kept) and len(passed_over):
+            assert np.min(share[kept]) >= np.max(share[passed_over]) - 1e-9
+        trimmed += 1
+    assert trimmed > 20

@@ -66,8 +66,9 @@ active set moved little since the previous tick (on acceleration windows, 17 fac
 tick -> 3). An anchor the previous tick did not need (its level was not damped) is
 guessed with no rate held: the least-norm point is seldom on a bound (on the hands out of
 reach, 420 -> 413 factors over its 240 ticks; 10 -> 6 on the tick where the damping
-starts); where it crosses some, the second try holds them and the rates the levels
-above's optimum holds (`_jump`). A damped level whose jump does not land starts from
+starts); where it crosses some, the second try holds them, of them only the freest where
+all would leave too few free, and the rates the levels above's optimum holds
+(`_onset_guess`). A damped level whose jump does not land starts from
 where its anchor started (the levels above's optimum, on its W), not from the anchor: the
 least-norm point leans on many bounds (with acceleration windows, on most of them), which
 the damped level then releases a few at a time, a factor each.
@@ -107,6 +108,7 @@ BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
 RELEASE_TOL = 1e-8  # part 2: a released row's part off W's other rows, relative (squared)
 ORTHO_TOL = 1e-12  # part 2: that direction's products with W's rows and D's columns
 RELEASE_SHARE = 0.5  # a wrong multiplier at least this share of the worst's leaves with it
+FREE_SHARE = 0.5  # `_onset_guess`: a crossed rate the rows above leave this free is held
 JUMP_TRIES = 2  # a jump's points tried, each with the rates the one before crossed held
 Stage = tuple[int, int, int, int, int]  # `_stage`'s (s, e, c, r, norm)
 
@@ -695,13 +697,13 @@ def _jump(
     ones as in `side`), the levels above kept at what they achieve at x: x' on the held
     bounds, then Q[:, :c] y with L_P y = A_P (x - x') puts the pivot rows above back, then
     step 1 in D. Where that point leaves some free rates' bounds, they join the held ones
-    (and, for an anchor guessed with no rate held, the rates `side` holds: the least-norm
-    point leans on the bounds that the levels above's optimum holds as well: 14 -> 7
-    factors where the damping starts on seed 17's reach_15, 16 -> 5 on seed 13's reach_7)
-    and it is tried again, up to JUMP_TRIES times. Returns whether a point was found (not
-    where the guess is `side`) within the bounds with every row above back to JUMP_TOL,
-    it, its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows and rank
-    there. c is at most the rank of the rows above on x's free rates F. A try that leaves
+    (for an anchor guessed with no rate held, `_onset_guess`: with the rates `side` holds,
+    but of the crossed ones only the freest where all would leave too few free; 14 -> 7
+    and 15 -> 4 factors where the damping starts on seed 17's reach_15, 18 -> 5 on seed
+    13's reach_5) and it is tried again, up to JUMP_TRIES times. Returns whether a point
+    was found (not where the guess is `side`) within the bounds with every row above back
+    to JUMP_TOL, it, its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows
+    and rank there. c is at most the rank of the rows above on x's free rates F. A try that leaves
     fewer than c rates free is refused before its factor: F lies within its free rates and
     the rates it moves onto a bound, so those moves span a direction of the rows above that
     its free rates cannot, and the rows cannot come back unless the moves cancel along it."""
@@ -748,15 +750,55 @@ def _jump(
             if x_new[i] < lb[i] - BOUND_TOL or x_new[i] > ub[i] + BOUND_TOL:
                 new[i] = -1 if x_new[i] < lb[i] else 1
                 within = False
-        if not within and onset:  # the next try holds the levels above's rates too
-            for i in range(len(new)):
-                if new[i] == 0:
-                    new[i] = side[i]
+        if not within and onset:
+            _onset_guess(AF, L, rows, free, c, side, new)
         if within:
             for i in free:
                 x_new[i] = min(max(x_new[i], lb[i]), ub[i])
             return True, x_new, new, free, held, AF, L, rows, rank
     return refused
+
+
+@njit(cache=True)
+def _onset_guess(
+    AF: np.ndarray,
+    L: np.ndarray,
+    rows: np.ndarray,
+    free: np.ndarray,
+    c: int,
+    side: np.ndarray,
+    new: np.ndarray,
+) -> None:
+    """The second try of an anchor guessed with no rate held (a damping's first tick), in
+    `new`, which holds the rates its least-norm point crossed (on the bounds crossed): plus
+    the rates `side` holds (the levels above's optimum: the least-norm point leans on those
+    bounds as well). Where that leaves fewer than c rates free (c: the pivots above), of the
+    crossed rates it keeps only those that the rows above leave mostly free (their part off
+    Q[:, :c], squared, at least FREE_SHARE), the freest first, as many as leave c free: a
+    rate the rows above fix (a leg's, between the feet) moves as they need, and holding it
+    would refuse the try. (A_F = L Q^T on the free rates `free` of the first try.)"""
+    share = np.full(len(new), -1.0)  # each crossed rate's part off Q[:, :c], squared
+    unit = np.zeros(len(free))
+    for h in range(len(free)):
+        i = free[h]
+        if new[i] != 0 and side[i] == 0:
+            unit[h] = 1.0
+            q = _coordinates(AF, L, rows, unit, c)
+            unit[h] = 0.0
+            share[i] = max(0.0, 1.0 - np.dot(q, q))  # (-1: not crossed, or held above)
+    for i in range(len(new)):
+        if new[i] == 0:
+            new[i] = side[i]
+    if len(new) - np.count_nonzero(new) >= c:
+        return
+    room = len(free) - c - np.count_nonzero(side[free])  # (what the held rates above leave)
+    for i in np.argsort(-share):
+        if share[i] < 0.0:
+            break
+        if room > 0 and share[i] >= FREE_SHARE:
+            room -= 1
+        else:
+            new[i] = 0
 
 
 @njit(cache=True)
