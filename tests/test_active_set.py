@@ -5,6 +5,7 @@ bounds bind: every level's residual to 1e-6, no bound crossed by more than 1e-9.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -659,6 +660,22 @@ def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum()
     assert checked > 40
 
 
+def an_anchor(
+    rng: np.random.Generator, A: np.ndarray, ends: np.ndarray, side: np.ndarray
+) -> tuple[np.ndarray, int, tuple[Any, ...], int] | None:
+    """A random level k >= 1's anchor stage on A: the spans, k, `_factor` of the levels above
+    at `side`, and c, its pivots above; None where A has one level or that factor's pivots
+    are unclear."""
+    spans = _spans(ends)
+    if len(spans) < 2:
+        return None
+    k = int(rng.integers(1, len(spans)))
+    factor = _factor(A, side, spans, k)
+    if factor[5] < 0:
+        return None
+    return spans, k, factor, _stage(factor[4], spans, k, True, A.shape[0])[2]
+
+
 def test_an_anchor_guessed_with_no_rate_held_next_holds_the_bounds_held_above() -> None:
     """An anchor the tick before did not solve is guessed with no rate held (`_jump`, on a
     damping's first tick). Where that least-norm point crosses bounds, the next try holds
@@ -669,18 +686,15 @@ def test_an_anchor_guessed_with_no_rate_held_next_holds_the_bounds_held_above() 
     later = 0
     for _ in range(400):
         A, b, ends, _, lb, ub = random_problem(rng)
-        n, spans = A.shape[1], _spans(ends)
-        if len(spans) < 2:
-            continue
-        k = int(rng.integers(1, len(spans)))  # the anchor of level k: the levels above held
+        n = A.shape[1]
         side = np.zeros(n, dtype=np.int64)
         side[rng.random(n) < 0.3] = -1
         x = rng.uniform(lb, ub)
         x[side < 0] = lb[side < 0]
-        _, _, _, _, rows, rank = _factor(A, side, spans, k)
-        if rank < 0:
+        stage = an_anchor(rng, A, ends, side)  # (the levels above held at side)
+        if stage is None:
             continue
-        c = _stage(rows, spans, k, True, A.shape[0])[2]
+        spans, k, _, c = stage
         zero, none = np.zeros(n), np.zeros(n, dtype=np.int64)
         args = (A, b, spans, k, True, 0.0, zero, zero, x, side, lb >= ub, lb, ub, none, c)
         found, point, held = _jump(*args, made(A, side, spans))[:3]
@@ -704,15 +718,12 @@ def test_an_onset_guess_that_would_hold_too_many_keeps_the_freest_crossed_rates(
     trimmed = 0
     for _ in range(300):
         A, _, ends, _, _, _ = random_problem(rng)
-        n, spans = A.shape[1], _spans(ends)
-        if len(spans) < 2:
+        n = A.shape[1]
+        stage = an_anchor(rng, A, ends, np.zeros(n, dtype=np.int64))  # (the first try's)
+        if stage is None:
             continue
-        k = int(rng.integers(1, len(spans)))
-        none = np.zeros(n, dtype=np.int64)
-        free, _, AF, L, rows, rank = _factor(A, none, spans, k)
-        if rank < 0:
-            continue
-        s, c = spans[k, 0], _stage(rows, spans, k, True, A.shape[0])[2]
+        spans, k, (free, _, AF, L, rows, _), c = stage
+        s = spans[k, 0]
         side = np.where(rng.random(n) < 0.2, -1, 0)
         crossed = np.where(rng.random(n) < 0.7, rng.choice([-1, 1], n), 0)
         new = crossed.copy()

@@ -66,12 +66,12 @@ active set moved little since the previous tick (on acceleration windows, 17 fac
 tick -> 3). An anchor the previous tick did not need (its level was not damped) is
 guessed with no rate held: the least-norm point is seldom on a bound (on the hands out of
 reach, 420 -> 413 factors over its 240 ticks; 10 -> 6 on the tick where the damping
-starts); where it crosses some, the second try holds them, of them only the freest where
-all would leave too few free, and the rates the levels above's optimum holds
-(`_onset_guess`). A damped level whose jump does not land starts from
-where its anchor started (the levels above's optimum, on its W), not from the anchor: the
-least-norm point leans on many bounds (with acceleration windows, on most of them), which
-the damped level then releases a few at a time, a factor each.
+starts); where it crosses some, the second try holds them (of them only the freest where
+all would leave too few free) and the rates the levels above's optimum holds
+(`_onset_guess`). A damped level whose jump does not land starts from where its anchor
+started (the levels above's optimum, on its W), not from the anchor: the least-norm point
+leans on many bounds (with acceleration windows, on most of them), which the damped
+level then releases a few at a time, a factor each.
 """
 
 from __future__ import annotations
@@ -703,10 +703,11 @@ def _jump(
     13's reach_5) and it is tried again, up to JUMP_TRIES times. Returns whether a point
     was found (not where the guess is `side`) within the bounds with every row above back
     to JUMP_TOL, it, its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows
-    and rank there. c is at most the rank of the rows above on x's free rates F. A try that leaves
-    fewer than c rates free is refused before its factor: F lies within its free rates and
-    the rates it moves onto a bound, so those moves span a direction of the rows above that
-    its free rates cannot, and the rows cannot come back unless the moves cancel along it."""
+    and rank there. c is at most the rank of the rows above on x's free rates F. A try
+    that leaves fewer than c rates free is refused before its factor: F lies within its
+    free rates and the rates it moves onto a bound, so those moves span a direction of the
+    rows above that its free rates cannot, and the rows cannot come back unless the moves
+    cancel along it."""
     onset = anchoring and not np.any(guess)  # an anchor the tick before did not solve
     new = guess.copy()
     for i in range(len(new)):
