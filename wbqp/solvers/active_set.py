@@ -778,20 +778,20 @@ def _onset_guess(
     Q[:, :c], squared, at least FREE_SHARE), the freest first, as many as leave c free: a
     rate the rows above fix (a leg's, between the feet) moves as they need, and holding it
     would refuse the try. (A_F = L Q^T on the free rates `free` of the first try.)"""
-    share = np.full(len(new), -1.0)  # each crossed rate's part off Q[:, :c], squared
-    unit = np.zeros(len(free))
-    for h in range(len(free)):
-        i = free[h]
-        if new[i] != 0 and side[i] == 0:
-            unit[h] = 1.0
-            q = _coordinates(AF, L, rows, unit, c)
-            unit[h] = 0.0
-            share[i] = max(0.0, 1.0 - np.dot(q, q))  # (-1: not crossed, or held above)
     for i in range(len(new)):
         if new[i] == 0:
             new[i] = side[i]
     if len(new) - np.count_nonzero(new) >= c:
         return
+    share = np.full(len(new), -1.0)  # each crossed rate's part off Q[:, :c], squared
+    unit = np.zeros(len(free))
+    for h in range(len(free)):
+        i = free[h]
+        if new[i] != 0 and side[i] == 0:  # (crossed: `side` does not hold it)
+            unit[h] = 1.0
+            q = _coordinates(AF, L, rows, unit, c)
+            unit[h] = 0.0
+            share[i] = max(0.0, 1.0 - np.dot(q, q))  # (-1: not crossed, or held above)
     room = len(free) - c - np.count_nonzero(side[free])  # (what the held rates above leave)
     for i in np.argsort(-share):
         if share[i] < 0.0:
