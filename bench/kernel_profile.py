@@ -1,9 +1,10 @@
 """Where the active set's time goes, by compiled function: `perf record` on this process
-while it runs `bounded_hierarchy` on the slowest ticks of tasks/hands_out_of_reach.yaml
-(warm-started as in the compiled tick), the samples attributed to the functions numba
-linked into the kernel (each callee is a function of its own there, not inlined).
+while it runs `bounded_hierarchy` on the slowest ticks of a task (tasks/hands_out_of_reach.yaml
+unless `--task`; warm-started as in the compiled tick), the samples attributed to the
+functions numba linked into the kernel (each callee is a function of its own there, not
+inlined).
 
-    python bench/kernel_profile.py [--seconds 8] [--ticks 8]
+    python bench/kernel_profile.py [--seconds 8] [--ticks 8] [--task FILE]
 
 Needs Linux's `perf` (Debian: linux-perf) and permission to profile this process. The
 kernel is compiled afresh into a cache folder of its own, removed at the end (numba keeps
@@ -58,8 +59,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=8.0, help="time profiled [s]")
     parser.add_argument("--ticks", type=int, default=8, help="the slowest ticks profiled")
+    parser.add_argument("--task", type=Path, default=ROOT / "tasks" / "hands_out_of_reach.yaml")
     args = parser.parse_args()
-    calls = bound_ticks(ROOT / "tasks" / "hands_out_of_reach.yaml")
+    calls = bound_ticks(args.task)
     solve: Any = active_set.bounded_hierarchy
     for _ in range(2):  # compiled on the first pass; each call's time from its warm start
         times = []

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from wbqp.bench import (
@@ -12,6 +13,7 @@ from wbqp.bench import (
     best,
     check,
     each_tick_best,
+    reach_task,
     run_timed,
     split_stats,
     stats,
@@ -116,3 +118,18 @@ def test_best_keeps_each_part_from_the_repeat_where_it_is_fastest() -> None:
     assert kept["bounds_active"] == repeats[1]["bounds_active"]
     assert kept["bounds_active"]["tick_us_median"] == pytest.approx(40.0)
     assert best([{"tick_us_median": 2.0}, {"tick_us_median": 1.0}]) == {"tick_us_median": 1.0}
+
+
+@pytest.mark.parametrize("robot", ["talos", "g1"])
+def test_a_reach_task_is_a_task_file_of_its_robot(robot: str, tmp_path: Path) -> None:
+    """bench/random_reaches.py's draws: a task file of the robot asked, both hands to their
+    offsets, the acceleration limits where asked and none otherwise."""
+    left, right = np.array([0.2, 0.05, 0.1]), np.array([0.2, -0.05, 0.1])
+    for limited in (True, False):
+        text = reach_task("reach", left, right, limited, robot)
+        task, loaded = load_task(write_task(tmp_path, text))
+        assert task.robot == robot and loaded.name == robot
+        targets = {t.limb: t.offset for t in task.phases[0].targets}  # type: ignore[union-attr]
+        assert np.allclose(targets["left_hand"], left) and np.allclose(targets["right_hand"], right)
+        limits = (task.limits.acceleration, task.limits.braking)
+        assert limits == ((20.0, 2.0) if limited else (0.0, 20.0))

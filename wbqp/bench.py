@@ -83,12 +83,14 @@ class RecordingQpSolver(QpSolver):
 REACH_LIMITS = "limits: {acceleration: 20.0, braking: 2.0}\n"  # `reach_task`'s limited ones
 
 
-def reach_task(name: str, left: np.ndarray, right: np.ndarray, limited: bool) -> str:
-    """A task file's text: Talos in double support, both hands to their offsets [m] in 2 s,
-    with REACH_LIMITS where `limited` (bench/random_reaches.py's tasks)."""
+def reach_task(
+    name: str, left: np.ndarray, right: np.ndarray, limited: bool, robot: str = "talos"
+) -> str:
+    """A task file's text: `robot` in double support, both hands to their offsets [m] in
+    2 s, with REACH_LIMITS where `limited` (bench/random_reaches.py's tasks)."""
     offsets = [", ".join(f"{v:.3f}" for v in o) for o in (left, right)]
     return (
-        f"name: {name}\nrobot: talos\ndt: 0.005\n{REACH_LIMITS if limited else ''}"
+        f"name: {name}\nrobot: {robot}\ndt: 0.005\n{REACH_LIMITS if limited else ''}"
         "phases:\n  - duration: 2.0\n    support: double\n    targets:\n"
         f"      - {{limb: left_hand, offset: [{offsets[0]}]}}\n"
         f"      - {{limb: right_hand, offset: [{offsets[1]}]}}\n"
