@@ -47,9 +47,9 @@ def main() -> None:
         "| task | acceleration limits | offsets [m] | bound ticks | cascade | failures |"
         " median | p99 | p99 / median | max | ZMP from p_d [mm] |"
     )
+    scale = SCALE[args.robot]
     k = 0
     while k < args.tasks:
-        scale = SCALE[args.robot]
         left, right = scale * rng.uniform(*LEFT), scale * rng.uniform(*RIGHT)
         limited = k % 2 == 1
         path = folder / f"reach_{k}.yaml"
