@@ -784,13 +784,10 @@ def _onset_guess(
     if len(new) - np.count_nonzero(new) >= c:
         return
     share = np.full(len(new), -1.0)  # each crossed rate's part off Q[:, :c], squared
-    unit = np.zeros(len(free))
     for h in range(len(free)):
         i = free[h]
         if new[i] != 0 and side[i] == 0:  # (crossed: `side` does not hold it)
-            unit[h] = 1.0
-            q = _coordinates(AF, L, rows, unit, c)
-            unit[h] = 0.0
+            q = _forward(L, rows, AF[rows[:c], h])  # (Q^T e_h)[:c] = L_P^-1 A_F[rows[:c], h]
             share[i] = max(0.0, 1.0 - np.dot(q, q))  # (-1: not crossed, or held above)
     room = len(free) - c - np.count_nonzero(side[free])  # (what the held rates above leave)
     for i in np.argsort(-share):
