@@ -28,7 +28,9 @@ import shutil
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from kernel_profile import CACHE, ROOT, entry_points, short
@@ -58,7 +60,7 @@ gdb.execute("detach")
 """
 
 
-def count(run: object) -> list[tuple[int, int, str]]:
+def count(run: Callable[[], None]) -> list[tuple[int, int, str]]:
     """(return address, hits, gdb's `info line`) of NRT_incref and NRT_decref while `run()`
     runs, from gdb attached to this process."""
     folder = Path(CACHE)
@@ -77,7 +79,7 @@ def count(run: object) -> list[tuple[int, int, str]]:
             raise SystemExit("gdb could not attach to this process (is gdb installed?)")
         time.sleep(0.05)
     time.sleep(0.5)  # (gdb continues the process after writing READY)
-    run()  # type: ignore[operator]
+    run()
     os.kill(os.getpid(), signal.SIGUSR1)
     gdb.wait()
     return [(a, n, line) for a, n, line in json.loads(out.read_text())]
@@ -91,8 +93,8 @@ def main() -> None:
     parser.add_argument("--lines", type=int, default=30, help="source lines printed")
     args = parser.parse_args()
     calls = bound_ticks(args.task)
-    solve = active_set.bounded_hierarchy
-    times = []
+    solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
+    times: list[float] = []
     for _ in range(2):  # compiled on the first pass
         times = []
         for problem, warm in calls:
