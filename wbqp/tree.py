@@ -270,15 +270,16 @@ def tree_kinematics(
                 + oR[joint, r, 2] * M[f, 2, 3]
             )
         x, y, z = positions[f, 0], positions[f, 1], positions[f, 2]
+        J = Jf[f]  # (one view for the chain, not one a joint)
         j = joint
         while j > 1:  # revolute joints up the chain: [a x (r - p_j); a]
             col = joints[j, 2]
-            _cross_column(Jf[f], col, oa, j, x - op[j, 0], y - op[j, 1], z - op[j, 2], 1.0)
+            _cross_column(J, col, oa, j, x - op[j, 0], y - op[j, 1], z - op[j, 2], 1.0)
             for i in range(3):
-                Jf[f, 3 + i, col] = oa[j, i]
+                J[3 + i, col] = oa[j, i]
             j = joints[j, 0]
         col = joints[1, 2]
-        _free_flyer_columns(Jf[f], col, oR, x - op[1, 0], y - op[1, 1], z - op[1, 2])
+        _free_flyer_columns(J, col, oR, x - op[1, 0], y - op[1, 1], z - op[1, 2])
         for i in range(3):
             for k in range(3):
                 Jf[f, 3 + i, col + 3 + k] = oR[1, i, k]

@@ -25,11 +25,12 @@ from wbqp.solvers.fsem import base_map
 @njit(cache=True)
 def _reduce_into(A: np.ndarray, row: int, J: np.ndarray, B: np.ndarray, c1: np.ndarray) -> None:
     """A[row : row + m] = J E, the whole-body Jacobian J with the base eliminated (wbqp.stack)."""
-    m = J.shape[0]
-    A[row : row + m] = J[:, 6:]
     JB = mm(J[:, :6], B)
-    for k in range(len(c1)):
-        A[row : row + m, c1[k] - 6] += JB[:, k]
+    for i in range(J.shape[0]):  # (element by element: a slice in a loop is a view to count)
+        for h in range(A.shape[1]):
+            A[row + i, h] = J[i, 6 + h]
+        for k in range(len(c1)):
+            A[row + i, c1[k] - 6] += JB[i, k]
 
 
 OUTSIDE, INSIDE = 1, 2  # qp_resolution's status
