@@ -1,16 +1,18 @@
-"""Where the active set's reference counts come from: numba's NRT_incref and NRT_decref
+"""Where the compiled code's reference counts come from: numba's NRT_incref and NRT_decref
 calls counted by the source line that makes them, while `bounded_hierarchy` runs once on
 each of the slowest calls of a task (tasks/hands_out_of_reach.yaml unless `--task`;
-warm-started as in the compiled tick, `--damped`: as after a damped tick). A breakpoint on
-each of the two functions reads its return address; the kernel is compiled with debug
-information, so gdb names the line of each call.
+warm-started as in the compiled tick, `--damped`: as after a damped tick), or, with
+`--steps N`, while a `Controller` takes N steps of the task (the whole tick and the rest
+of its step) after 60 to compile and warm up. A breakpoint on each of the two functions
+reads its return address; the code is compiled with debug information, so gdb names the
+line of each call.
 
-    python bench/refcounts.py [--task FILE] [--calls 8] [--damped] [--lines 30]
+    python bench/refcounts.py [--task FILE] [--calls 8] [--damped] [--steps N] [--lines 30]
 
-Needs gdb (Debian: gdb) and permission to attach to this process. The kernel is compiled
+Needs gdb (Debian: gdb) and permission to attach to this process. The code is compiled
 afresh, with `NUMBA_DEBUGINFO`, into `kernel_profile`'s cache folder, removed at the end
-(about three minutes). The counts are per call of the kernel: each one is a call to an
-atomic increment or decrement (about 5 ns on this VM).
+(three to five minutes). The counts are per kernel call (per step with `--steps`): each
+one is a call to an atomic increment or decrement (about 5 ns on this VM).
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ from numba.core.runtime import nrt
 
 import wbqp.solvers.active_set as active_set
 from wbqp.bench import bound_ticks
+from wbqp.controller import Controller
+from wbqp.taskfile import load_task
 
 COUNTED = ("NRT_incref", "NRT_decref")
 GDB_SCRIPT = """
@@ -85,42 +89,70 @@ def count(run: Callable[[], None]) -> list[tuple[int, int, str]]:
     return [(a, n, line) for a, n, line in json.loads(out.read_text())]
 
 
+def kernel_calls(task: Path, calls: int, damped: bool) -> tuple[Callable[[], None], int, str]:
+    """A run of `bounded_hierarchy` on the task's `calls` slowest calls (warm-started, as
+    after a damped tick where `damped`), how many, and what they are."""
+    problems = bound_ticks(task)
+    solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
+    times: list[float] = []
+    for _ in range(2):  # compiled on the first pass
+        times = []
+        for problem, warm in problems:
+            start = time.perf_counter()
+            solve(*problem, warm, False, damped)
+            times.append(time.perf_counter() - start)
+    slowest = sorted(np.argsort(times)[::-1][:calls].tolist())
+
+    def run() -> None:
+        for j in slowest:
+            solve(*problems[j][0], problems[j][1], False, damped)
+
+    return run, len(slowest), f"calls {slowest} of {len(problems)}"
+
+
+def controller_steps(task: Path, steps: int) -> tuple[Callable[[], None], int, str]:
+    """N steps of a `Controller` on the task (its QP) after 60 to compile and warm up, N,
+    and what they are."""
+    ctl = Controller.of_task(*load_task(task), "qp")
+    q = ctl.q0
+    for _ in range(60):
+        q = ctl.step(q).q_next
+
+    def run() -> None:
+        nonlocal q
+        for _ in range(steps):
+            q = ctl.step(q).q_next
+
+    return run, steps, f"{steps} steps of {task.name} after 60"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--task", type=Path, default=ROOT / "tasks" / "hands_out_of_reach.yaml")
     parser.add_argument("--calls", type=int, default=8, help="the slowest calls counted")
     parser.add_argument("--damped", action="store_true", help="as after a damped tick")
+    parser.add_argument("--steps", type=int, help="count controller steps instead")
     parser.add_argument("--lines", type=int, default=30, help="source lines printed")
     args = parser.parse_args()
-    calls = bound_ticks(args.task)
-    solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
-    times: list[float] = []
-    for _ in range(2):  # compiled on the first pass
-        times = []
-        for problem, warm in calls:
-            start = time.perf_counter()
-            solve(*problem, warm, False, args.damped)
-            times.append(time.perf_counter() - start)
-    slowest = sorted(np.argsort(times)[::-1][: args.calls].tolist())
-
-    def run() -> None:
-        for j in slowest:
-            solve(*calls[j][0], calls[j][1], False, args.damped)
-
+    if args.steps:
+        run, per, what = controller_steps(args.task, args.steps)
+    else:
+        run, per, what = kernel_calls(args.task, args.calls, args.damped)
     hits = count(run)
-    points = entry_points()
+    points = [] if args.steps else entry_points()  # (the kernel's functions)
     starts = [address for address, _ in points]
     functions: collections.Counter[str] = collections.Counter()
     lines: collections.Counter[str] = collections.Counter()
     for address, n, info in hits:
-        i = bisect.bisect_right(starts, address) - 1
-        functions[short(points[i][1]) if i >= 0 else hex(address)] += n
+        if points:
+            i = bisect.bisect_right(starts, address) - 1
+            functions[short(points[i][1]) if i >= 0 else hex(address)] += n
         found = re.search(r'Line (\d+) of "([^"]+)"', info)
         lines[f"{found.group(2)}:{found.group(1)}" if found else "(no line)"] += n
-    total = sum(functions.values()) / len(slowest)
-    print(f"calls {slowest} of {len(calls)}: {total:.0f} NRT_incref and NRT_decref a call")
+    total = sum(lines.values()) / per
+    print(f"{what}: {total:.0f} NRT_incref and NRT_decref a {'step' if args.steps else 'call'}")
     for name, n in functions.most_common(15):
-        print(f"{n / len(slowest):8.1f}  {name}")
+        print(f"{n / per:8.1f}  {name}")
     print("by source line:")
     paths = collections.defaultdict(list)  # gdb names a file, not its folder
     for path in (ROOT / "wbqp").rglob("*.py"):
@@ -129,7 +161,7 @@ def main() -> None:
     for where, n in lines.most_common(args.lines):
         name, _, line = where.partition(":")
         text = sources[name][int(line) - 1].strip() if name in sources and line else ""
-        print(f"{n / len(slowest):8.1f}  {where:22s} {text[:70]}")
+        print(f"{n / per:8.1f}  {where:22s} {text[:70]}")
     shutil.rmtree(CACHE, ignore_errors=True)
 
 

@@ -103,7 +103,8 @@ def qp_stack(
             b[row : row + 3] = u
         elif slot == SLOT_BODY:  # w_o = -J_w1 q_1' (Eq. 22)
             for k in range(len(c1)):
-                A[row : row + 3, c1[k] - 6] = -J1[3:, k]
+                for i in range(3):
+                    A[row + i, c1[k] - 6] = -J1[3 + i, k]
             b[row : row + 3] = w_d
         else:
             limb = slot - SLOT_STILL
