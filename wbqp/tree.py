@@ -282,7 +282,7 @@ def tree_kinematics(
         _free_flyer_columns(J, col, oR, x - op[1, 0], y - op[1, 1], z - op[1, 2])
         for i in range(3):
             for k in range(3):
-                Jf[f, 3 + i, col + 3 + k] = oR[1, i, k]
+                J[3 + i, col + 3 + k] = oR[1, i, k]
     nj = len(joints)
     mass = np.zeros(nj)  # subtree masses [kg] and first moments sum m_k c_k [kg m]
     moment = np.zeros((nj, 3))

@@ -24,7 +24,8 @@ from wbqp.solvers.fsem import base_map
 
 @njit(cache=True)
 def _reduce_into(A: np.ndarray, row: int, J: np.ndarray, B: np.ndarray, c1: np.ndarray) -> None:
-    """A[row : row + m] = J E, the whole-body Jacobian J with the base eliminated (wbqp.stack)."""
+    """A[row : row + m] = J E, the whole-body Jacobian J (m rows) with the base eliminated
+    (wbqp.stack)."""
     JB = mm(J[:, :6], B)
     for i in range(J.shape[0]):  # (element by element: a slice in a loop is a view to count)
         for h in range(A.shape[1]):
