@@ -117,12 +117,18 @@ def command_twists(
     (gain 0: none) and the body's (wbqp.command.build_command)."""
     n = positions.shape[0]
     twists = np.zeros((n, 6))
+    e = np.empty(3)  # (element by element: no temporary arrays)
     for i in range(n):
         if gains[i] > 0.0:
-            twists[i] = ref_twist[i]
-            _add_saturated(twists, i, 0, ref_pos[i] - positions[i], gains[i], max_v)
+            for h in range(6):
+                twists[i, h] = ref_twist[i, h]
+            for h in range(3):
+                e[h] = ref_pos[i, h] - positions[i, h]
+            _add_saturated(twists, i, 0, e, gains[i], max_v)
             _add_saturated(twists, i, 3, log3_error(ref_rot[i], rotations[i]), gains[i], max_w)
-    w_d = body_w.copy().reshape(1, 3)
+    w_d = np.empty((1, 3))
+    for h in range(3):
+        w_d[0, h] = body_w[h]
     _add_saturated(w_d, 0, 0, log3_error(body_rot, R_o), body_gain, max_w)
     return twists, w_d[0]
 

@@ -45,11 +45,14 @@ def posture_law(
     c_prev: np.ndarray,
 ) -> np.ndarray:
     """u = c_d' + k_c e_c - k_p (p_d - p_k(u)), solved for u (module docstring)."""
-    u = c_d_dot + kc * (c_d - c)
+    u = np.empty(3)  # (element by element: no temporary arrays)
+    for i in range(3):
+        u[i] = c_d_dot[i] + kc * (c_d[i] - c[i])
     beta = kp / (omega_n2 * dt)
-    p_free = p_prev + (c[:2] - c_prev[:2]) + (c_ddot_prev[:2] + u_prev[:2] / dt) / omega_n2
-    u[:2] = (u[:2] - kp * (p_d - p_free)) / (1.0 + beta)
-    return np.asarray(u)
+    for i in range(2):
+        p_free = p_prev[i] + (c[i] - c_prev[i]) + (c_ddot_prev[i] + u_prev[i] / dt) / omega_n2
+        u[i] = (u[i] - kp * (p_d[i] - p_free)) / (1.0 + beta)
+    return u
 
 
 @dataclass
