@@ -186,13 +186,14 @@ def integrate(joints: np.ndarray, q: np.ndarray, v: np.ndarray, dt: float) -> np
         b = (1.0 - np.cos(theta)) / theta2
         c = (theta - np.sin(theta)) / (theta2 * theta)
         h = np.sin(0.5 * theta) / theta
-    # p_d = V(w) u = u + b w x u + c w x (w x u): the translation of exp6
+    # d = V(w) u = u + b w x u + c w x (w x u): the translation of exp6 (no array: a list
+    # would be built for it)
     ax, ay, az = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
     bx, by, bz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
-    p_d = np.array([ux + b * ax + c * bx, uy + b * ay + c * by, uz + b * az + c * bz])
+    dx, dy, dz = ux + b * ax + c * bx, uy + b * ay + c * by, uz + b * az + c * bz
     R_b = quat_to_rotation(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6])
     for i in range(3):
-        out[iq + i] += R_b[i, 0] * p_d[0] + R_b[i, 1] * p_d[1] + R_b[i, 2] * p_d[2]
+        out[iq + i] += R_b[i, 0] * dx + R_b[i, 1] * dy + R_b[i, 2] * dz
     # quaternion of R_b exp3(w): q_b (x) (h w, cos(theta / 2)), normalised
     x1, y1, z1, w1 = q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]
     x2, y2, z2, w2 = h * wx, h * wy, h * wz, np.cos(0.5 * np.sqrt(theta2))
