@@ -32,7 +32,7 @@ os.environ["NUMBA_CACHE_DIR"] = CACHE  # before numba loads: compile here, symbo
 import numpy as np  # noqa: E402
 
 import wbqp.solvers.active_set as active_set  # noqa: E402
-from wbqp.bench import bound_ticks  # noqa: E402
+from wbqp.bench import BoundTick, bound_ticks  # noqa: E402
 
 
 def entry_points() -> list[tuple[int, str]]:
@@ -55,6 +55,20 @@ def short(name: str) -> str:
     return match.group(1) if match else name[:60]
 
 
+def slowest_calls(calls: list[BoundTick], count: int, *options: Any) -> list[int]:
+    """The indices of the `count` slowest of the calls (each from its warm start, its time
+    the second pass's: the first compiles), in order; `options` follow `warm` in each."""
+    solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
+    times: list[float] = []
+    for _ in range(2):
+        times = []
+        for problem, warm in calls:
+            start = time.perf_counter()
+            solve(*problem, warm, *options)
+            times.append(time.perf_counter() - start)
+    return sorted(np.argsort(times)[::-1][:count].tolist())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=8.0, help="time profiled [s]")
@@ -63,13 +77,7 @@ def main() -> None:
     args = parser.parse_args()
     calls = bound_ticks(args.task)
     solve: Any = active_set.bounded_hierarchy
-    for _ in range(2):  # compiled on the first pass; each call's time from its warm start
-        times = []
-        for problem, warm in calls:
-            start = time.perf_counter()
-            solve(*problem, warm)
-            times.append(time.perf_counter() - start)
-    slowest = np.argsort(times)[::-1][: args.ticks]
+    slowest = slowest_calls(calls, args.ticks)
     points = entry_points()
     data = Path(CACHE) / "perf.data"
     perf = subprocess.Popen(
@@ -101,7 +109,7 @@ def main() -> None:
             i = bisect.bisect_right(starts, int(symbol, 16)) - 1
             symbol = short(points[i][1]) if i >= 0 else "(compiled code, unknown)"
         shares[symbol] += percent
-    print(f"calls {sorted(slowest.tolist())} of {len(calls)}, {args.seconds} s")
+    print(f"calls {slowest} of {len(calls)}, {args.seconds} s")
     for symbol, share in sorted(shares.items(), key=lambda item: -item[1])[:30]:
         print(f"{share:6.2f}%  {symbol}")
     shutil.rmtree(CACHE, ignore_errors=True)

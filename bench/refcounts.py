@@ -34,8 +34,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from kernel_profile import CACHE, ROOT, entry_points, short
+from kernel_profile import CACHE, ROOT, entry_points, short, slowest_calls
 from numba.core.runtime import nrt
 
 import wbqp.solvers.active_set as active_set
@@ -94,14 +93,7 @@ def kernel_calls(task: Path, calls: int, damped: bool) -> tuple[Callable[[], Non
     after a damped tick where `damped`), how many, and what they are."""
     problems = bound_ticks(task)
     solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
-    times: list[float] = []
-    for _ in range(2):  # compiled on the first pass
-        times = []
-        for problem, warm in problems:
-            start = time.perf_counter()
-            solve(*problem, warm, False, damped)
-            times.append(time.perf_counter() - start)
-    slowest = sorted(np.argsort(times)[::-1][:calls].tolist())
+    slowest = slowest_calls(problems, calls, False, damped)
 
     def run() -> None:
         for j in slowest:

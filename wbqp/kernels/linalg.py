@@ -537,9 +537,11 @@ def level_lq(J: np.ndarray, spans: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
             best, left, own = -1, -1.0, 1.0  # the best row's share, left / own (squared)
             for j in range(spans[k, 0], spans[k, 1]):
                 if not pivoted[j] and whole[j] > 0.0:
-                    rest = whole[j]  # (before the first pivot W is J: every share is 1,
-                    if rank > 0:  # a tie the lowest row wins, as in `gram_cholesky`, not
-                        rest = 0.0  # the rounding of a second sum)
+                    # before the first pivot W is J: every share is exactly 1, a tie the
+                    # lowest row wins, as in `gram_cholesky` (not a second sum's rounding)
+                    rest = whole[j]
+                    if rank > 0:
+                        rest = 0.0
                         for h in range(rank, f):
                             rest += W[j, h] * W[j, h]
                     if rest * own > left * whole[j]:
