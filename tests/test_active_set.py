@@ -20,6 +20,7 @@ from wbqp.solvers.active_set import (
     _factor,
     _factor_at,
     _gram_search,
+    _held_key,
     _jump,
     _onset_guess,
     _released,
@@ -369,11 +370,12 @@ def test_gram_cholesky_and_level_lq_are_the_lq_factor(seed: int) -> None:
         assert lq_by_levels(K, K @ K.T, 8, spans)[2] == (gram_rank if gram_rank > 0 else lq_rank)
 
 
-def made(A: np.ndarray, side: np.ndarray, spans: np.ndarray) -> List:
-    """`_factor_at`'s list of factors made, with the one at `side`."""
-    factors = List()
+def made(A: np.ndarray, side: np.ndarray, spans: np.ndarray) -> tuple[List, List]:
+    """`_factor_at`'s lists of the factors made and of their keys, with the one at `side`."""
+    factors, keys = List(), List()
     factors.append((side.copy(), *_factor(A, side, spans, len(spans)), len(spans)))
-    return factors
+    keys.append((_held_key(side), len(spans)))
+    return factors, keys
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -416,13 +418,15 @@ def test_a_factor_is_made_once_for_each_set_of_held_rates() -> None:
         A, _, ends, _, _, _ = random_problem(rng)
         n, spans = A.shape[1], _spans(ends)
         start = np.where(rng.random(n) < 0.3, -1, 0)
-        factors = made(A, start, spans)
+        factors, keys = made(A, start, spans)
         side = np.where(rng.random(n) < 0.3, 1, 0)
         levels = len(spans)
-        first = _factor_at(A, side, spans, factors, levels)
-        again = _factor_at(A, side.copy(), spans, factors, levels)
+        first = _factor_at(A, side, spans, factors, keys, levels)
+        again = _factor_at(A, side.copy(), spans, factors, keys, levels)
         fresh = _factor(A, side, spans, levels)
-        flipped = _factor_at(A, -side, spans, factors, levels)  # each held rate on its other bound
+        flipped = _factor_at(
+            A, -side, spans, factors, keys, levels
+        )  # each held rate on its other bound
         assert len(factors) == (1 if np.array_equal(side != 0, start != 0) else 2)
         for other in (again, flipped):
             assert all(
@@ -436,6 +440,24 @@ def test_a_factor_is_made_once_for_each_set_of_held_rates() -> None:
         np.testing.assert_array_equal(unheld[3], AF)
         assert unheld[6] == rank and np.array_equal(unheld[5], rows)
         np.testing.assert_allclose(unheld[4], L, atol=1e-12)
+
+
+def test_held_rates_with_the_same_key_get_their_own_factors() -> None:
+    """`_held_key` is bit i % 64 of each held rate: past 64 rates two sets of held rates
+    can share it (rate 1 held, or rate 65), and `_factor_at` then compares their sides, so
+    that each gets its own factor (not the other's, with its other free columns)."""
+    rng = np.random.default_rng(5)
+    n = 70
+    A = rng.normal(size=(6, n))
+    spans = _spans(np.array([3, 6]))
+    one, other = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    one[1], other[65] = -1, 1
+    assert _held_key(one) == _held_key(other) and _held_key(one) != _held_key(0 * one)
+    factors, keys = made(A, one, spans)
+    free = _factor_at(A, other, spans, factors, keys, 2)[0]
+    assert len(factors) == 2 and 1 in free and 65 not in free
+    np.testing.assert_array_equal(free, _factor(A, other, spans, 2)[0])
+    assert 65 in _factor_at(A, one, spans, factors, keys, 2)[0] and len(factors) == 2
 
 
 def test_a_factor_of_the_levels_a_stage_reads_is_the_whole_factor_there() -> None:
@@ -463,14 +485,14 @@ def test_a_factor_of_the_levels_a_stage_reads_is_the_whole_factor_there() -> Non
             partial += 0 < k < levels
         if not np.any(side):
             continue
-        factors = made(A, np.zeros(n, dtype=np.int64), spans)
-        first = _factor_at(A, side, spans, factors, 1)
-        assert np.shares_memory(_factor_at(A, side, spans, factors, 1)[3], first[3])
+        factors, keys = made(A, np.zeros(n, dtype=np.int64), spans)
+        first = _factor_at(A, side, spans, factors, keys, 1)
+        assert np.shares_memory(_factor_at(A, side, spans, factors, keys, 1)[3], first[3])
         assert len(factors) == 2
-        more = _factor_at(A, side, spans, factors, levels)
+        more = _factor_at(A, side, spans, factors, keys, levels)
         assert len(factors) == (2 if levels == 1 else 3)
         np.testing.assert_array_equal(more[3], whole[3])
-        assert np.shares_memory(_factor_at(A, side, spans, factors, levels)[3], more[3])
+        assert np.shares_memory(_factor_at(A, side, spans, factors, keys, levels)[3], more[3])
     assert partial > 20
 
 
@@ -500,8 +522,8 @@ def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:
             guess[rng.choice(held)] = 0  # one freed
         args = (A, b, spans, k, False, 0.0, xp, np.zeros(n), x, side, lb >= ub, lb, ub, guess)
         quick, factored = (
-            _jump(*args, c, made(A, side, spans)),
-            _jump(*args, 0, made(A, side, spans)),
+            _jump(*args, c, *made(A, side, spans)),
+            _jump(*args, 0, *made(A, side, spans)),
         )
         if np.sum(guess == 0) < c:
             assert not quick[0] and quick[-1] == -1  # no factor made
@@ -697,7 +719,7 @@ def test_an_anchor_guessed_with_no_rate_held_next_holds_the_bounds_held_above() 
         spans, k, _, c = stage
         zero, none = np.zeros(n), np.zeros(n, dtype=np.int64)
         args = (A, b, spans, k, True, 0.0, zero, zero, x, side, lb >= ub, lb, ub, none, c)
-        found, point, held = _jump(*args, made(A, side, spans))[:3]
+        found, point, held = _jump(*args, *made(A, side, spans))[:3]
         if not found or not np.any(held):  # (refused, or the least-norm point within bounds)
             continue
         assert np.all(held[side != 0] != 0)  # (on the bound the point crossed, if it did)

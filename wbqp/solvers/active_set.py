@@ -482,7 +482,7 @@ def _off(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, v: np.ndarray, t: int)
 def _split(A: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The free rates F, the held ones, and A_F = A[:, F]."""
     n = len(side)
-    f = n - int(np.count_nonzero(side))
+    f = n - _held_count(side)
     free, held = np.empty(f, dtype=np.int64), np.empty(n - f, dtype=np.int64)
     a = h = 0
     for i in range(n):
@@ -493,7 +493,7 @@ def _split(A: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     return free, held, columns(A, free, f)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _difference(u: np.ndarray, v: np.ndarray, free: np.ndarray) -> np.ndarray:
     """(u - v)[free]."""
     d = np.empty(len(free))
@@ -518,7 +518,7 @@ def _factor(
     return free, held, AF, L, rows, rank
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _levels(k: int, anchoring: bool, nlev: int) -> int:
     """The levels whose rows the stage of level k (its anchor where `anchoring`; k = nlev:
     the posture level) reads of a factor: those above it, and its own."""
@@ -533,7 +533,7 @@ def _with_held(GF: np.ndarray, A: np.ndarray, held: np.ndarray) -> np.ndarray:
     return G0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
     """np.all(a == b) for two sides, without the array of comparisons."""
     for i in range(len(a)):  # noqa: SIM110 (numba compiles no generator expression)
@@ -542,7 +542,7 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _same_held(a: np.ndarray, b: np.ndarray) -> bool:
     """Whether two sides hold the same rates, on either of their bounds."""
     for i in range(len(a)):  # noqa: SIM110 (numba compiles no generator expression)
@@ -551,7 +551,25 @@ def _same_held(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _held_count(side: np.ndarray) -> int:
+    """np.count_nonzero(side), without its array of comparisons."""
+    count = 0
+    for i in range(len(side)):
+        if side[i] != 0:
+            count += 1
+    return count
+
+
+@njit(cache=True, inline="always")
+def _set_row(trail: np.ndarray, row: int, side: np.ndarray) -> None:
+    """trail[row] = side, entry by entry (numba's row assignment broadcasts through
+    temporaries)."""
+    for i in range(len(side)):
+        trail[row, i] = side[i]
+
+
+@njit(cache=True, inline="always")
 def _all(decided: np.ndarray, held: np.ndarray) -> bool:
     """np.all(decided[held]), without the copy."""
     for i in held:  # noqa: SIM110 (numba compiles no generator expression)
@@ -562,21 +580,42 @@ def _all(decided: np.ndarray, held: np.ndarray) -> bool:
 
 @njit(cache=True)
 def _factor_at(
-    A: np.ndarray, side: np.ndarray, spans: np.ndarray, made: list[Any], levels: int
+    A: np.ndarray,
+    side: np.ndarray,
+    spans: np.ndarray,
+    made: list[Any],
+    keys: list[Any],
+    levels: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """`_factor` at `side` of the first `levels` levels, or the one made earlier in the
     search with the same rates held and at least those levels (`made`: (sides, `_factor`,
-    levels) of each, appended to; which bound a rate is on does not change F): a search
-    that comes back to a W, or to its rates with one on its other bound (a rate that
-    leaves its lower bound for its upper, as acceleration windows make), or a stage that
-    guesses one already seen (the W the tick started on, or none held), factors it once
-    (twice where a stage below needs more levels of it)."""
-    for entry in made:
-        if entry[7] >= levels and _same_held(entry[0], side):
-            return entry[1], entry[2], entry[3], entry[4], entry[5], entry[6]
+    levels) of each, appended to, and `keys`: (`_held_key`, levels) of each, read first, so
+    that the search does not go through the entries' arrays; which bound a rate is on does
+    not change F): a search that comes back to a W, or to its rates with one on its other
+    bound (a rate that leaves its lower bound for its upper, as acceleration windows make),
+    or a stage that guesses one already seen (the W the tick started on, or none held),
+    factors it once (twice where a stage below needs more levels of it)."""
+    key = _held_key(side)
+    for j in range(len(keys)):
+        if keys[j][0] == key and keys[j][1] >= levels:
+            entry = made[j]
+            if _same_held(entry[0], side):
+                return entry[1], entry[2], entry[3], entry[4], entry[5], entry[6]
     free, held, AF, L, rows, rank = _factor(A, side, spans, levels)
     made.append((side.copy(), free, held, AF, L, rows, rank, levels))
+    keys.append((key, levels))
     return free, held, AF, L, rows, rank
+
+
+@njit(cache=True, inline="always")
+def _held_key(side: np.ndarray) -> int:
+    """A key of the rates `side` holds: bit i % 64 set for each (the same key for the same
+    rates; `_factor_at` compares the sides of entries whose keys are equal)."""
+    key = 0
+    for i in range(len(side)):
+        if side[i] != 0:
+            key |= 1 << (i % 64)
+    return key
 
 
 @njit(cache=True)
@@ -646,7 +685,7 @@ def _direction(
     return _along(AF, L, rows, _solve(F, rhs), c), True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _stage(rows: np.ndarray, spans: np.ndarray, k: int, anchoring: bool, m: int) -> Stage:
     """`_direction`'s (s, e, c, r, norm) of level k (k = len(spans): the posture level), or
     of its anchor, on `gram_cholesky`'s pivot rows (those of a level after those above)."""
@@ -661,7 +700,7 @@ def _stage(rows: np.ndarray, spans: np.ndarray, k: int, anchoring: bool, m: int)
     return s, e, c, 0 if anchoring else r, 1 if norm else 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _unfactored(
     x: np.ndarray, side: np.ndarray
 ) -> tuple[
@@ -690,6 +729,7 @@ def _jump(
     guess: np.ndarray,
     c: int,
     made: list[Any],
+    keys: list[Any],
 ) -> tuple[
     bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int
 ]:
@@ -708,7 +748,7 @@ def _jump(
     free rates and the rates it moves onto a bound, so those moves span a direction of the
     rows above that its free rates cannot, and the rows cannot come back unless the moves
     cancel along it."""
-    onset = anchoring and not np.any(guess)  # an anchor the tick before did not solve
+    onset = anchoring and _held_count(guess) == 0  # an anchor the tick before did not solve
     new = guess.copy()
     for i in range(len(new)):
         if decided[i] or lb[i] >= ub[i]:
@@ -718,10 +758,10 @@ def _jump(
     s = spans[k, 0] if k < len(spans) else A.shape[0]  # the stage's rows above: [:s]
     above = mv(A[:s], x)
     for _ in range(JUMP_TRIES):
-        if len(new) - np.count_nonzero(new) < c:
+        if len(new) - _held_count(new) < c:
             return _unfactored(x, side)
         free, held, AF, L, rows, rank = _factor_at(
-            A, new, spans, made, _levels(k, anchoring, len(spans))
+            A, new, spans, made, keys, _levels(k, anchoring, len(spans))
         )
         refused = (False, x, side, free, held, AF, L, rows, rank)
         if rank < 0:
@@ -781,7 +821,7 @@ def _onset_guess(
     for i in range(len(new)):
         if new[i] == 0:
             new[i] = side[i]
-    if len(new) - np.count_nonzero(new) >= c:
+    if len(new) - _held_count(new) >= c:
         return
     share = np.full(len(new), -1.0)  # each crossed rate's part off Q[:, :c], squared
     for h in range(len(free)):
@@ -799,7 +839,7 @@ def _onset_guess(
             new[i] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _signed(side: np.ndarray, held: np.ndarray, mu: np.ndarray) -> np.ndarray:
     """side[held] * mu, in place in mu: each multiplier signed so that over tol is wrong."""
     for j in range(len(held)):
@@ -910,6 +950,7 @@ def _gram_search(
             break
         start = np.zeros(0, dtype=np.int64)  # a pivot unclear on the warm start's W: cold
     made = [(side.copy(), free, held, AF, L, rows, rank, nlev)]  # the factors of the W seen
+    keys = [(_held_key(side), nlev)]
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     tests = len(free) < n and not was_damped  # (where the tick before was damped, this
     safe = tests and rank >= 0 and _safe(L, rows, spans)  # one likely is: no test passes)
@@ -924,6 +965,7 @@ def _gram_search(
         if len(free) < n:
             L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
             made.append(_unheld(A, L0, rows0, rank0, nlev))
+            keys.append((0, nlev))
         if rank0 < 0:
             return x, side, UNSURE, False
         damping, regular = _damping_of(L0, rows0, spans, n)
@@ -943,9 +985,9 @@ def _gram_search(
         row = item if k < nlev else stages - 2 + item % 2  # its row of the trail
         if lam2 < 0.0 or (anchoring and not (k < nlev and lam2 > 0.0 and previous == 0.0)):
             if anchoring:  # an anchor not solved: the next tick's guess, no rate held
-                trail[row] = 0
+                trail[row, :] = 0
             else:  # a level with no freedom left is not solved
-                trail[row] = side
+                _set_row(trail, row, side)
             continue
         norm = anchoring or k == nlev  # min ||x - target||^2: A = I, undamped
         target = zero if anchoring else x_posture
@@ -967,7 +1009,7 @@ def _gram_search(
             guessing = False  # is unique (so is its W, but for degeneracy), else at the
             c = _stage(rows, spans, k, anchoring, m)[2] if rank >= 0 else 0  # stage's first
             guess = warm[row]  # change of W; c: the pivots above, for `_jump`'s shortcut
-            jump = _jump(*fixed, x, side, decided, lb, ub, guess, c, made)
+            jump = _jump(*fixed, x, side, decided, lb, ub, guess, c, made, keys)
             if jump[0]:
                 x, side, free, held, AF, L, rows, rank = jump[1:]
                 landed, covered = True, needed
@@ -975,7 +1017,7 @@ def _gram_search(
             x, side = x_above, side_above  # (which holds the rates the least-norm point
             covered = 0  # leans on)
         if covered < needed:
-            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made, needed)
+            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made, keys, needed)
             covered = needed
         for _ in range(MAX_ITERATIONS):
             if rank < 0:
@@ -1015,6 +1057,7 @@ def _gram_search(
                         G0 = _with_held(GF, A, held0)
                     L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
                     made.append(_unheld(A, L0, rows0, rank0, nlev))
+                    keys.append((0, nlev))
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE, False
                 mu, tol = _held_multipliers(
@@ -1039,17 +1082,17 @@ def _gram_search(
             if guessing:
                 guessing = False
                 fewer = c - 1 if block >= 0 else c  # (a rate joined W: rank down 1 at most)
-                jump = _jump(*fixed, x, side, decided, lb, ub, warm[row], fewer, made)
+                jump = _jump(*fixed, x, side, decided, lb, ub, warm[row], fewer, made, keys)
                 if jump[0]:
                     x, side, free, held, AF, L, rows, rank = jump[1:]
                     landed, covered = True, needed
                     continue
-            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made, needed)
+            free, held, AF, L, rows, rank = _factor_at(A, side, spans, made, keys, needed)
             covered = needed
         if not settled:
             status = NOT_SETTLED
-        trail[row] = side
-    trail[-1] = side
+        _set_row(trail, row, side)
+    _set_row(trail, stages - 1, side)
     return x, side, status, bool(np.any(damping > 0.0))
 
 
