@@ -72,6 +72,11 @@ all would leave too few free) and the rates the levels above's optimum holds
 started (the levels above's optimum, on its W), not from the anchor: the least-norm point
 leans on many bounds (with acceleration windows, on most of them), which the damped
 level then releases a few at a time, a factor each.
+
+The helpers of a few lines, and the large ones called from one place (`_held_multipliers`,
+`_onset_guess`), are compiled into their callers (`inline="always"`): a call counts a
+reference to each array it passes, and numba's reference counts take about a third of a
+damped call's time (`perf` on one G1 call repeated: 36% in NRT_incref and NRT_decref).
 """
 
 from __future__ import annotations
@@ -800,7 +805,7 @@ def _jump(
     return refused
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _onset_guess(
     AF: np.ndarray,
     L: np.ndarray,
@@ -847,7 +852,7 @@ def _signed(side: np.ndarray, held: np.ndarray, mu: np.ndarray) -> np.ndarray:
     return mu
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _held_multipliers(
     A: np.ndarray,
     b: np.ndarray,
