@@ -273,6 +273,7 @@ def test_an_unseen_reach_settles_in_the_gram_search_and_equals_part_2(
         trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
         x, final, status, _ = _gram_search(A, b, spans, xp, lb, ub, warm, trail, False)
         assert status == SETTLED
+        np.testing.assert_array_equal(trail[-1], final)  # (the next tick's warm start)
         by_levels, _, by_levels_status, _ = solve(problem, warm, True)
         assert by_levels_status == SETTLED
         np.testing.assert_allclose(np.clip(x, lb, ub), by_levels, atol=1e-7)

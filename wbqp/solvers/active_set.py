@@ -987,7 +987,8 @@ def _gram_search(
         k = item // 2
         lam2 = damping[k]
         anchoring = item % 2 == 0
-        row = item if k < nlev else stages - 2 + item % 2  # its row of the trail
+        row = item if k < nlev else stages - 2 + item % 2  # its row of the trail (the
+        # posture level's, written whether or not it is solved, is the last: the final sides)
         if lam2 < 0.0 or (anchoring and not (k < nlev and lam2 > 0.0 and previous == 0.0)):
             if anchoring:  # an anchor not solved: the next tick's guess, no rate held
                 trail[row, :] = 0
@@ -1097,7 +1098,6 @@ def _gram_search(
         if not settled:
             status = NOT_SETTLED
         _set_row(trail, row, side)
-    _set_row(trail, stages - 1, side)
     return x, side, status, bool(np.any(damping > 0.0))
 
 
