@@ -425,9 +425,8 @@ def test_a_factor_is_made_once_for_each_set_of_held_rates() -> None:
         first = _factor_at(A, side, spans, factors, keys, levels)
         again = _factor_at(A, side.copy(), spans, factors, keys, levels)
         fresh = _factor(A, side, spans, levels)
-        flipped = _factor_at(
-            A, -side, spans, factors, keys, levels
-        )  # each held rate on its other bound
+        # each held rate on its other bound:
+        flipped = _factor_at(A, -side, spans, factors, keys, levels)
         assert len(factors) == (1 if np.array_equal(side != 0, start != 0) else 2)
         for other in (again, flipped):
             assert all(

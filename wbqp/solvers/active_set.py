@@ -568,8 +568,8 @@ def _held_count(side: np.ndarray) -> int:
 
 @njit(cache=True, inline="always")
 def _set_row(trail: np.ndarray, row: int, side: np.ndarray) -> None:
-    """trail[row] = side, entry by entry (numba's row assignment broadcasts through
-    temporaries)."""
+    """trail[row] = side, entry by entry (without the views numba's row assignment
+    makes)."""
     for i in range(len(side)):
         trail[row, i] = side[i]
 
