@@ -374,7 +374,7 @@ def test_gram_cholesky_and_level_lq_are_the_lq_factor(seed: int) -> None:
 def made(A: np.ndarray, side: np.ndarray, spans: np.ndarray) -> tuple[List, List]:
     """`_factor_at`'s lists of the factors made and of their keys, with the one at `side`."""
     factors, keys = List(), List()
-    factors.append((side.copy(), *_factor(A, side, spans, len(spans)), len(spans)))
+    factors.append((side.copy(), *_factor(A, side, spans, len(spans))))
     keys.append((_held_key(side), len(spans)))
     return factors, keys
 
@@ -435,7 +435,7 @@ def test_a_factor_is_made_once_for_each_set_of_held_rates() -> None:
         for u, v in zip(first, fresh, strict=True):
             np.testing.assert_array_equal(u, v)
         free, _, AF, L, rows, rank = _factor(A, np.zeros(n, dtype=np.int64), spans, levels)
-        unheld = _unheld(A, *lq_by_levels(A, A @ A.T, n, spans), levels)
+        unheld = _unheld(A, *lq_by_levels(A, A @ A.T, n, spans))
         assert np.all(unheld[0] == 0) and np.array_equal(unheld[1], free) and len(unheld[2]) == 0
         np.testing.assert_array_equal(unheld[3], AF)
         assert unheld[6] == rank and np.array_equal(unheld[5], rows)

@@ -593,10 +593,10 @@ def _factor_at(
     levels: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """`_factor` at `side` of the first `levels` levels, or the one made earlier in the
-    search with the same rates held and at least those levels (`made`: (sides, `_factor`,
-    levels) of each, appended to, and `keys`: (`_held_key`, levels) of each, read first, so
-    that the search does not go through the entries' arrays; which bound a rate is on does
-    not change F): a search that comes back to a W, or to its rates with one on its other
+    search with the same rates held and at least those levels (`made`: (sides, `_factor`)
+    of each, and `keys`: (`_held_key`, levels) of each, read first, so that the search does
+    not go through the entries' arrays; both appended to by `_keep`; which bound a rate is
+    on does not change F): a search that comes back to a W, or to its rates with one on its other
     bound (a rate that leaves its lower bound for its upper, as acceleration windows make),
     or a stage that guesses one already seen (the W the tick started on, or none held),
     factors it once (twice where a stage below needs more levels of it)."""
@@ -607,9 +607,16 @@ def _factor_at(
             if _same_held(entry[0], side):
                 return entry[1], entry[2], entry[3], entry[4], entry[5], entry[6]
     free, held, AF, L, rows, rank = _factor(A, side, spans, levels)
-    made.append((side.copy(), free, held, AF, L, rows, rank, levels))
-    keys.append((key, levels))
+    _keep(made, keys, (side.copy(), free, held, AF, L, rows, rank), key, levels)
     return free, held, AF, L, rows, rank
+
+
+@njit(cache=True, inline="always")
+def _keep(made: list[Any], keys: list[Any], entry: Any, key: int, levels: int) -> None:
+    """`_factor_at`'s lists with the entry (sides, `_factor`) of a factor of the first
+    `levels` levels, whose sides' `_held_key` is `key`."""
+    made.append(entry)
+    keys.append((key, levels))
 
 
 @njit(cache=True, inline="always")
@@ -625,10 +632,10 @@ def _held_key(side: np.ndarray) -> int:
 
 @njit(cache=True)
 def _unheld(
-    A: np.ndarray, L0: np.ndarray, rows0: np.ndarray, rank0: int, levels: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]:
-    """`_factor_at`'s entry for no rate held, from all the columns' factor L0 of all the
-    `levels` levels."""
+    A: np.ndarray, L0: np.ndarray, rows0: np.ndarray, rank0: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """`_factor_at`'s entry for no rate held, from all the columns' factor L0 (of all the
+    levels)."""
     n = A.shape[1]
     return (
         np.zeros(n, dtype=np.int64),
@@ -638,7 +645,6 @@ def _unheld(
         L0,
         rows0,
         rank0,
-        levels,
     )
 
 
@@ -954,7 +960,7 @@ def _gram_search(
         if rank >= 0 or len(start) == 0:
             break
         start = np.zeros(0, dtype=np.int64)  # a pivot unclear on the warm start's W: cold
-    made = [(side.copy(), free, held, AF, L, rows, rank, nlev)]  # the factors of the W seen
+    made = [(side.copy(), free, held, AF, L, rows, rank)]  # the factors of the W seen
     keys = [(_held_key(side), nlev)]
     L0, rows0, rank0 = L, rows, rank  # all the columns' factor, once made
     tests = len(free) < n and not was_damped  # (where the tick before was damped, this
@@ -969,8 +975,7 @@ def _gram_search(
     else:  # the dampings are those without bounds
         if len(free) < n:
             L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
-            made.append(_unheld(A, L0, rows0, rank0, nlev))
-            keys.append((0, nlev))
+            _keep(made, keys, _unheld(A, L0, rows0, rank0), 0, nlev)
         if rank0 < 0:
             return x, side, UNSURE, False
         damping, regular = _damping_of(L0, rows0, spans, n)
@@ -1062,8 +1067,7 @@ def _gram_search(
                     if safe:
                         G0 = _with_held(GF, A, held0)
                     L0, rows0, rank0 = lq_by_levels(A, G0, n, spans)
-                    made.append(_unheld(A, L0, rows0, rank0, nlev))
-                    keys.append((0, nlev))
+                    _keep(made, keys, _unheld(A, L0, rows0, rank0), 0, nlev)
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE, False
                 mu, tol = _held_multipliers(
