@@ -1013,16 +1013,35 @@ def _gram_search(
             lam2 = 0.0
         settled = False
         needed = _levels(k, anchoring, nlev)  # the levels of a factor the stage reads
-        fixed = (A, b, spans, k, anchoring, lam2, target, anchor)  # `_jump`'s, for this stage
         landed = False  # x is the stage's optimum on D (a jump's point): step 1 is nil
         guessing = len(warm) == stages  # try the previous tick's W at the stage's end instead
         if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
             guessing = False  # is unique (so is its W, but for degeneracy), else at the
             c = _stage(rows, spans, k, anchoring, m)[2] if rank >= 0 else 0  # stage's first
             guess = warm[row]  # change of W; c: the pivots above, for `_jump`'s shortcut
-            jump = _jump(*fixed, x, side, decided, lb, ub, guess, c, made, keys)
-            if jump[0]:
-                x, side, free, held, AF, L, rows, rank = jump[1:]
+            # (`_jump`'s arguments and results one by one: a tuple of them costs reference
+            # counts, 2.5% of the search)
+            jumped, xj, sj, fj, hj, AFj, Lj, rj, kj = _jump(
+                A,
+                b,
+                spans,
+                k,
+                anchoring,
+                lam2,
+                target,
+                anchor,
+                x,
+                side,
+                decided,
+                lb,
+                ub,
+                guess,
+                c,
+                made,
+                keys,
+            )
+            if jumped:
+                x, side, free, held, AF, L, rows, rank = xj, sj, fj, hj, AFj, Lj, rj, kj
                 landed, covered = True, needed
         if anchored and not landed:  # from the levels above's optimum, not the anchor's
             x, side = x_above, side_above  # (which holds the rates the least-norm point
@@ -1092,9 +1111,27 @@ def _gram_search(
             if guessing:
                 guessing = False
                 fewer = c - 1 if block >= 0 else c  # (a rate joined W: rank down 1 at most)
-                jump = _jump(*fixed, x, side, decided, lb, ub, warm[row], fewer, made, keys)
-                if jump[0]:
-                    x, side, free, held, AF, L, rows, rank = jump[1:]
+                jumped, xj, sj, fj, hj, AFj, Lj, rj, kj = _jump(
+                    A,
+                    b,
+                    spans,
+                    k,
+                    anchoring,
+                    lam2,
+                    target,
+                    anchor,
+                    x,
+                    side,
+                    decided,
+                    lb,
+                    ub,
+                    warm[row],
+                    fewer,
+                    made,
+                    keys,
+                )
+                if jumped:
+                    x, side, free, held, AF, L, rows, rank = xj, sj, fj, hj, AFj, Lj, rj, kj
                     landed, covered = True, needed
                     continue
             free, held, AF, L, rows, rank = _factor_at(A, side, spans, made, keys, needed)
