@@ -8,18 +8,24 @@ reads its return address; the code is compiled with debug information, so gdb na
 line of each call.
 
     python bench/refcounts.py [--task FILE] [--calls 8] [--damped] [--steps N] [--lines 30]
+                              [--optimized]
 
 Needs gdb (Debian: gdb) and permission to attach to this process. The code is compiled
 afresh, with `NUMBA_DEBUGINFO`, into `kernel_profile`'s cache folder, removed at the end
 (three to five minutes). The counts are per kernel call (per step with `--steps`): each
-one is a call to an atomic increment or decrement (about 5 ns on this VM).
+one is a call to an atomic increment or decrement (about 5 ns on this VM). Debug
+information changes what numba prunes (seed 7's G1 reach_5, its eight slowest damped
+calls: 4,028 counts a call with it, 2,867 without): `--optimized` counts the build that
+runs, by function only.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 
-os.environ["NUMBA_DEBUGINFO"] = "1"  # before numba loads (kernel_profile imports it)
+if "--optimized" not in sys.argv:
+    os.environ["NUMBA_DEBUGINFO"] = "1"  # before numba loads (kernel_profile imports it)
 
 import argparse
 import bisect
@@ -125,6 +131,7 @@ def main() -> None:
     parser.add_argument("--damped", action="store_true", help="as after a damped tick")
     parser.add_argument("--steps", type=int, help="count controller steps instead")
     parser.add_argument("--lines", type=int, default=30, help="source lines printed")
+    parser.add_argument("--optimized", action="store_true", help="no debug information")
     args = parser.parse_args()
     if args.steps:
         run, per, what = controller_steps(args.task, args.steps)
@@ -145,16 +152,22 @@ def main() -> None:
     print(f"{what}: {total:.0f} NRT_incref and NRT_decref a {'step' if args.steps else 'call'}")
     for name, n in functions.most_common(15):
         print(f"{n / per:8.1f}  {name}")
+    if not args.optimized:  # (without debug information, no line to name)
+        print_lines(lines, per, args.lines)
+    shutil.rmtree(CACHE, ignore_errors=True)
+
+
+def print_lines(lines: collections.Counter[str], per: int, most: int) -> None:
+    """The `most` source lines with the most counts, per call (or step)."""
     print("by source line:")
     paths = collections.defaultdict(list)  # gdb names a file, not its folder
     for path in (ROOT / "wbqp").rglob("*.py"):
         paths[path.name].append(path)
     sources = {name: p[0].read_text().splitlines() for name, p in paths.items() if len(p) == 1}
-    for where, n in lines.most_common(args.lines):
+    for where, n in lines.most_common(most):
         name, _, line = where.partition(":")
         text = sources[name][int(line) - 1].strip() if name in sources and line else ""
         print(f"{n / per:8.1f}  {where:22s} {text[:70]}")
-    shutil.rmtree(CACHE, ignore_errors=True)
 
 
 if __name__ == "__main__":
