@@ -1022,24 +1022,9 @@ def _gram_search(
             # (`_jump`'s arguments and results one by one: a tuple of them costs reference
             # counts, 2.5% of the search)
             jumped, xj, sj, fj, hj, AFj, Lj, rj, kj = _jump(
-                A,
-                b,
-                spans,
-                k,
-                anchoring,
-                lam2,
-                target,
-                anchor,
-                x,
-                side,
-                decided,
-                lb,
-                ub,
-                guess,
-                c,
-                made,
-                keys,
-            )
+                A, b, spans, k, anchoring, lam2, target, anchor,  # (the stage's)
+                x, side, decided, lb, ub, guess, c, made, keys,
+            )  # fmt: skip
             if jumped:
                 x, side, free, held, AF, L, rows, rank = xj, sj, fj, hj, AFj, Lj, rj, kj
                 landed, covered = True, needed
@@ -1112,24 +1097,9 @@ def _gram_search(
                 guessing = False
                 fewer = c - 1 if block >= 0 else c  # (a rate joined W: rank down 1 at most)
                 jumped, xj, sj, fj, hj, AFj, Lj, rj, kj = _jump(
-                    A,
-                    b,
-                    spans,
-                    k,
-                    anchoring,
-                    lam2,
-                    target,
-                    anchor,
-                    x,
-                    side,
-                    decided,
-                    lb,
-                    ub,
-                    warm[row],
-                    fewer,
-                    made,
-                    keys,
-                )
+                    A, b, spans, k, anchoring, lam2, target, anchor,  # (the stage's)
+                    x, side, decided, lb, ub, warm[row], fewer, made, keys,
+                )  # fmt: skip
                 if jumped:
                     x, side, free, held, AF, L, rows, rank = xj, sj, fj, hj, AFj, Lj, rj, kj
                     landed, covered = True, needed
