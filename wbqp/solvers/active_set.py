@@ -596,10 +596,10 @@ def _factor_at(
     search with the same rates held and at least those levels (`made`: (sides, `_factor`)
     of each, and `keys`: (`_held_key`, levels) of each, read first, so that the search does
     not go through the entries' arrays; both appended to by `_keep`; which bound a rate is
-    on does not change F): a search that comes back to a W, or to its rates with one on its other
-    bound (a rate that leaves its lower bound for its upper, as acceleration windows make),
-    or a stage that guesses one already seen (the W the tick started on, or none held),
-    factors it once (twice where a stage below needs more levels of it)."""
+    on does not change F): a search that comes back to a W, or to its rates with one on its
+    other bound (a rate that leaves its lower bound for its upper, as acceleration windows
+    make), or a stage that guesses one already seen (the W the tick started on, or none
+    held), factors it once (twice where a stage below needs more levels of it)."""
     key = _held_key(side)
     for j in range(len(keys)):
         if keys[j][0] == key and keys[j][1] >= levels:
