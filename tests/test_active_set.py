@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from numba.typed import List
 
-from wbqp.bench import bound_ticks, reach_task
+from wbqp.bench import bound_ticks, reach_task, recorded_calls
 from wbqp.kernels.linalg import gram, gram_cholesky, level_lq, lq_by_levels
+from wbqp.run import run
 from wbqp.solvers.active_set import (
     FREE_SHARE,
     SETTLED,
@@ -37,6 +38,7 @@ from wbqp.solvers.active_set import (
 from wbqp.solvers.backends import make_backend
 from wbqp.solvers.hierarchy import damped_hierarchy, qp_equality_solution
 from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
+from wbqp.taskfile import load_task
 
 from .conftest import TASKS
 
@@ -311,6 +313,18 @@ def test_the_recorded_calls_start_where_the_compiled_tick_starts(name: str) -> N
             none += 1
         left = solve(problem, warm)[1]
     assert chained > 20 and cold > 0 and chained + cold + none == len(calls)
+
+
+def test_the_recorded_calls_carry_the_ticks_of_the_run() -> None:
+    """`recorded_calls`' tick of each call is the run's sample it leads to: every tick whose
+    solution holds a bound (`RunRecord.active_bounds`) made a call, each tick at most one,
+    and the first call's tick is the first with a bound held."""
+    task, robot = load_task(TASKS / "hands_out_of_reach.yaml")
+    rec = run(task, robot, "qp")
+    calls, ticks = recorded_calls(TASKS / "hands_out_of_reach.yaml")
+    bound = np.flatnonzero(rec.active_bounds > 0)
+    assert len(ticks) == len(calls) and np.all(np.diff(ticks) > 0)
+    assert set(bound.tolist()) <= set(ticks) and ticks[0] == bound[0] > 100
 
 
 def assert_lq_factor(

@@ -97,13 +97,14 @@ def reach_task(
     )
 
 
-def bound_ticks(
+def recorded_calls(
     path: Path, acceleration: float | None = None, braking: float | None = None
-) -> list[BoundTick]:
+) -> tuple[list[BoundTick], list[int]]:
     """The active set's calls over a run of a task file, as the compiled tick makes them:
     each problem (A, b, level ends, x_posture, lb, ub) with its warm start, on every tick
     the hierarchy without bounds does not end (`projection_first`: the bounds bind, or
-    did the tick before, or the hierarchy is damped). The QP is the task file's
+    did the tick before, or the hierarchy is damped); and the tick of each (k: the one
+    that leads to sample k, as `RunRecord.tick_time[k]`). The QP is the task file's
     (`qp_options`); `acceleration`, `braking` [rad/s^2], where given, replace its limits'."""
     task, robot = load_task(path)
     options = qp_options(task)
@@ -114,9 +115,19 @@ def bound_ticks(
     solver = RecordingQpSolver(robot, **options)
     ctl = Controller.of_task(task, robot, "qp", backend=solver)
     q = ctl.q0
-    for _ in range(ctl.n_ticks or 0):
+    ticks: list[int] = []
+    for k in range(ctl.n_ticks or 0):
+        before = len(solver.calls)
         q = ctl.step(q).q_next
-    return solver.calls
+        ticks += [k + 1] * (len(solver.calls) - before)
+    return solver.calls, ticks
+
+
+def bound_ticks(
+    path: Path, acceleration: float | None = None, braking: float | None = None
+) -> list[BoundTick]:
+    """`recorded_calls`' calls, without their ticks."""
+    return recorded_calls(path, acceleration, braking)[0]
 
 
 def percentiles(us: np.ndarray) -> dict[str, float]:

@@ -1,0 +1,150 @@
+"""The slowest ticks of a task, and what each one is. Each tick's best of `--runs` timed QP
+runs (`wbqp.bench.run_timed`, after one to compile and warm up); for the `--top` slowest
+after the warm-up, the active set's call on that tick (`wbqp.bench.recorded_calls`, from its
+warm start):
+- the kernel alone, the best of 15 calls;
+- whether the tick before was damped, and this one;
+- the rates held at the end;
+- the factorisations it makes (`lq_by_levels`), its jumps (`_jump`) and its directions
+  (`_direction`), counted in a child process without the JIT.
+
+Then the same for all the calls, by whether the tick before was damped and this one is.
+Tick k leads to sample k of the run (`RunRecord.tick_time[k]`).
+
+    python bench/tail_ticks.py [--task FILE] [--runs 9] [--top 12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+COUNTED = ("lq_by_levels", "_jump", "_direction")  # active_set's functions counted
+KERNEL_CALLS = 15  # the kernel alone: the best of these
+
+
+def count(path: Path) -> None:
+    """The child: COUNTED's calls for each of the pickled calls (problem, warm start,
+    was_damped), as a JSON list on stdout. Runs without the JIT (set by the parent), so
+    that the module's globals are what its functions call."""
+    import wbqp.solvers.active_set as active_set
+
+    counts: collections.Counter[str] = collections.Counter()
+
+    def counting(name: str, f: Callable[..., Any]) -> Callable[..., Any]:
+        def wrapper(*args: Any) -> Any:
+            counts[name] += 1
+            return f(*args)
+
+        return wrapper
+
+    for name in COUNTED:
+        setattr(active_set, name, counting(name, getattr(active_set, name)))
+    rows = []
+    for problem, warm, was_damped in pickle.loads(path.read_bytes()):
+        counts.clear()
+        active_set.bounded_hierarchy(*problem, warm, False, was_damped)
+        rows.append([counts[name] for name in COUNTED])
+    print(json.dumps(rows))
+
+
+def counted(calls: list[tuple[Any, np.ndarray, bool]]) -> np.ndarray:
+    """COUNTED's calls for each call, from the child process (one row each)."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "calls.pickle"
+        path.write_bytes(pickle.dumps(calls))
+        out = subprocess.run(
+            [sys.executable, __file__, "--count", str(path)],
+            env=os.environ | {"NUMBA_DISABLE_JIT": "1"},
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    return np.array(json.loads(out), dtype=int).reshape(-1, len(COUNTED))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--task", type=Path, default=ROOT / "tasks" / "hands_out_of_reach.yaml")
+    parser.add_argument("--runs", type=int, default=9, help="timed runs, each tick's best")
+    parser.add_argument("--top", type=int, default=12, help="the slowest ticks shown")
+    parser.add_argument("--count", type=Path, help=argparse.SUPPRESS)  # (the child's)
+    args = parser.parse_args()
+    if args.count:
+        count(args.count)
+        return
+
+    import wbqp.solvers.active_set as active_set
+    from wbqp.bench import WARMUP, recorded_calls, run_timed
+    from wbqp.taskfile import load_task
+
+    task, robot = load_task(args.task)
+    run_timed(task, robot, "qp")
+    runs = [run_timed(task, robot, "qp") for _ in range(args.runs)]
+    if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in runs):
+        raise SystemExit(f"{args.task}: the runs held different bounds (not the same ticks)")
+    in_place = np.min([r.tick_time for r in runs], axis=0) * 1e6
+    calls, ticks = recorded_calls(args.task)
+
+    solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
+    was = np.zeros(len(calls), dtype=bool)  # the tick before damped (it ran the search)
+    damped = np.zeros(len(calls), dtype=bool)
+    held = np.zeros(len(calls), dtype=int)
+    alone = np.full(len(calls), np.inf)
+    for i, (problem, warm) in enumerate(calls):
+        was[i] = i > 0 and ticks[i - 1] == ticks[i] - 1 and damped[i - 1]
+        for _ in range(KERNEL_CALLS):
+            start = time.perf_counter()
+            _, trail, _, damped[i] = solve(*problem, warm, False, bool(was[i]))
+            alone[i] = min(alone[i], time.perf_counter() - start)
+        held[i] = np.count_nonzero(trail[-1])
+    alone *= 1e6
+    counts = counted([(p, w, bool(was[i])) for i, (p, w) in enumerate(calls)])
+    call_at = {tick: i for i, tick in enumerate(ticks)}
+
+    after = in_place[1 + WARMUP :]
+    median, p99 = np.median(after), np.percentile(after, 99)
+    print(f"{args.task}: {len(after)} ticks after the warm-up, each tick's best of {args.runs}")
+    print(f"median {median:.1f} us, p99 {p99:.1f} us ({p99 / median:.2f} x median)")
+    head = "| tick | in place [us] | kernel alone [us] | before / now damped | held |"
+    print(head + " " + " | ".join(COUNTED) + " |")
+    for k in (np.argsort(after)[::-1][: args.top] + 1 + WARMUP).tolist():
+        i = call_at.get(k)
+        if i is None:
+            print(f"| {k} | {in_place[k]:.1f} | (no search: the projection) | | |")
+            continue
+        print(
+            f"| {k} | {in_place[k]:.1f} | {alone[i]:.1f} | {int(was[i])} / {int(damped[i])} | "
+            f"{held[i]} | " + " | ".join(str(c) for c in counts[i]) + " |"
+        )
+    print("by kind of call (the tick before damped / this one):")
+    for before in (False, True):
+        for now in (False, True):
+            part = (was == before) & (damped == now)
+            if part.any():
+                means = ", ".join(
+                    f"{name} {value:.2f}"
+                    for name, value in zip(COUNTED, counts[part].mean(axis=0), strict=True)
+                )
+                print(
+                    f"  {int(before)} / {int(now)}: {part.sum()} calls, kernel alone median "
+                    f"{np.median(alone[part]):.1f} us, p90 {np.percentile(alone[part], 90):.1f};"
+                    f" a call: {means}"
+                )
+
+
+if __name__ == "__main__":
+    main()
