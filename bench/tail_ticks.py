@@ -31,6 +31,10 @@ from typing import Any
 
 import numpy as np
 
+import wbqp.solvers.active_set as active_set
+from wbqp.bench import WARMUP, recorded_calls, run_timed
+from wbqp.taskfile import load_task
+
 ROOT = Path(__file__).resolve().parent.parent
 COUNTED = ("lq_by_levels", "_jump", "_direction")  # active_set's functions counted
 KERNEL_CALLS = 15  # the kernel alone: the best of these
@@ -40,8 +44,6 @@ def count(path: Path) -> None:
     """The child: COUNTED's calls for each of the pickled calls (problem, warm start,
     was_damped), as a JSON list on stdout. Runs without the JIT (set by the parent), so
     that the module's globals are what its functions call."""
-    import wbqp.solvers.active_set as active_set
-
     counts: collections.Counter[str] = collections.Counter()
 
     def counting(name: str, f: Callable[..., Any]) -> Callable[..., Any]:
@@ -86,11 +88,6 @@ def main() -> None:
     if args.count:
         count(args.count)
         return
-
-    import wbqp.solvers.active_set as active_set
-    from wbqp.bench import WARMUP, recorded_calls, run_timed
-    from wbqp.taskfile import load_task
-
     task, robot = load_task(args.task)
     run_timed(task, robot, "qp")
     runs = [run_timed(task, robot, "qp") for _ in range(args.runs)]
