@@ -19,6 +19,7 @@ import importlib.util
 import inspect
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -44,21 +45,27 @@ def load(checkout: Path) -> ModuleType:
     return module
 
 
-def one_pass(module: ModuleType, calls: list[BoundTick]) -> np.ndarray:
-    """Each call's time [s], in order, from its warm start, and where the module takes it,
+def in_order(module: ModuleType, calls: list[BoundTick]) -> Iterator[tuple[float, bool, Any]]:
+    """Each call run in order, from its warm start, and where the module takes it,
     `was_damped` as the compiled tick passes it: whether the call before was damped, where
-    this one's warm start is that call's trail (the tick after it)."""
+    this one's warm start is that call's trail (the tick after it). Yields its time [s],
+    that `was_damped` and `bounded_hierarchy`'s result."""
     solve: Any = module.bounded_hierarchy  # (numba's dispatcher, untyped)
     told = "was_damped" in inspect.signature(solve.py_func).parameters
-    times = np.zeros(len(calls))
     left, damped = np.zeros((0, 0), dtype=np.int64), False
-    for j, (problem, warm) in enumerate(calls):
+    for problem, warm in calls:
         after = damped and np.array_equal(warm, left)
         arguments = (*problem, warm, False, after) if told else (*problem, warm)
         start = time.perf_counter()
-        _, left, _, damped = solve(*arguments)
-        times[j] = time.perf_counter() - start
-    return times
+        result = solve(*arguments)
+        seconds = time.perf_counter() - start
+        yield seconds, after, result
+        left, damped = result[1], result[3]
+
+
+def one_pass(module: ModuleType, calls: list[BoundTick]) -> np.ndarray:
+    """Each call's time [s], in order (`in_order`)."""
+    return np.array([seconds for seconds, _, _ in in_order(module, calls)])
 
 
 def kernel_us(modules: list[ModuleType], calls: list[BoundTick]) -> list[np.ndarray]:

@@ -1,8 +1,8 @@
 """The slowest ticks of a task, and what each one is. Each tick's best of `--runs` timed QP
 runs (`wbqp.bench.run_timed`, after one to compile and warm up); for the `--top` slowest
 after the warm-up, the active set's call on that tick (`wbqp.bench.recorded_calls`, from its
-warm start):
-- the kernel alone, the best of 15 calls;
+warm start, as bench/active_set_kernel.py runs them):
+- the kernel alone, the best of its passes over the calls in order;
 - whether the tick before was damped, and this one;
 - the rates held at the end;
 - the factorisations it makes (`lq_by_levels`), its jumps (`_jump`) and its directions
@@ -24,12 +24,12 @@ import pickle
 import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from active_set_kernel import in_order, kernel_us
 
 import wbqp.solvers.active_set as active_set
 from wbqp.bench import WARMUP, recorded_calls, run_timed
@@ -37,7 +37,6 @@ from wbqp.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parent.parent
 COUNTED = ("lq_by_levels", "_jump", "_direction")  # active_set's functions counted
-KERNEL_CALLS = 15  # the kernel alone: the best of these
 
 
 def count(path: Path) -> None:
@@ -96,19 +95,11 @@ def main() -> None:
     in_place = np.min([r.tick_time for r in runs], axis=0) * 1e6
     calls, ticks = recorded_calls(args.task)
 
-    solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
-    was = np.zeros(len(calls), dtype=bool)  # the tick before damped (it ran the search)
-    damped = np.zeros(len(calls), dtype=bool)
-    held = np.zeros(len(calls), dtype=int)
-    alone = np.full(len(calls), np.inf)
-    for i, (problem, warm) in enumerate(calls):
-        was[i] = i > 0 and ticks[i - 1] == ticks[i] - 1 and damped[i - 1]
-        for _ in range(KERNEL_CALLS):
-            start = time.perf_counter()
-            _, trail, _, damped[i] = solve(*problem, warm, False, bool(was[i]))
-            alone[i] = min(alone[i], time.perf_counter() - start)
-        held[i] = np.count_nonzero(trail[-1])
-    alone *= 1e6
+    alone = kernel_us([active_set], calls)[0]
+    solved = list(in_order(active_set, calls))
+    was = np.array([after for _, after, _ in solved])  # the tick before damped
+    damped = np.array([result[3] for _, _, result in solved])
+    held = np.array([np.count_nonzero(result[1][-1]) for _, _, result in solved])
     counts = counted([(p, w, bool(was[i])) for i, (p, w) in enumerate(calls)])
     call_at = {tick: i for i, tick in enumerate(ticks)}
 
