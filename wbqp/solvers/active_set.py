@@ -14,7 +14,8 @@ that keep the rates W held on a bound there:
      the level's gradient): a held rate whose multiplier has the wrong sign (mu_i < 0 on a
      lower bound, > 0 on an upper) leaves W, the largest first (in part 1 with those at
      least RELEASE_SHARE of it, and where D is empty all of them at once); none: the
-     level is done.
+     level is done. (In part 1 an undamped level with a pivot for each row is done once a
+     step or a jump ends on D's optimum: the level is met there, g = 0, so mu = 0.)
 
 Each level's objective falls at every step after at most one jump (below), except steps
 of length 0, each putting back one of several rates that left W together (fewer than
@@ -1040,6 +1041,10 @@ def _gram_search(
             f = len(free)
             stage = _stage(rows, spans, k, anchoring, m)
             c, block = stage[2], -1  # (block: the free rate the step stops on)
+            # an undamped level with a pivot for each row: a step that ends in D, or a jump,
+            # meets it; its gradient is then 0, and so are its multipliers (step 3)
+            exact = lam2 == 0.0 and not norm and stage[3] == stage[1] - stage[0]
+            met = landed and exact
             if c < f and not landed:  # step 1 in D = Q[:, c:], damped towards the anchor
                 p, ok = _direction(A, b, AF, L, rows, free, x, stage, lam2, target, anchor)
                 if not ok:
@@ -1061,9 +1066,10 @@ def _gram_search(
                 if block >= 0:
                     side[block] = to
                     x[block] = lb[block] if to < 0 else ub[block]
+                met = exact
             landed = False
             if block < 0:  # step 3: the multipliers at the optimum on D
-                if _all(decided, held):
+                if met or _all(decided, held):
                     settled = True
                     break
                 unique = c == s  # every row above has a pivot: nu from the triangle
