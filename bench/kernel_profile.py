@@ -1,8 +1,8 @@
 """Where the active set's time goes, by compiled function: `perf record` on this process
 while it runs `bounded_hierarchy` on the slowest ticks of a task (tasks/hands_out_of_reach.yaml
-unless `--task`; warm-started as in the compiled tick), the samples attributed to the
-functions numba linked into the kernel (each callee is a function of its own there, not
-inlined).
+unless `--task`; warm-started, and `was_damped`, as in the compiled tick), the samples
+attributed to the functions numba linked into the kernel (each callee is a function of its
+own there, not inlined).
 
     python bench/kernel_profile.py [--seconds 8] [--ticks 8] [--task FILE]
 
@@ -30,6 +30,7 @@ CACHE = tempfile.mkdtemp(prefix="wbqp-profile-")
 os.environ["NUMBA_CACHE_DIR"] = CACHE  # before numba loads: compile here, symbols kept
 
 import numpy as np  # noqa: E402
+from active_set_kernel import in_order  # noqa: E402
 
 import wbqp.solvers.active_set as active_set  # noqa: E402
 from wbqp.bench import BoundTick, bound_ticks  # noqa: E402
@@ -55,16 +56,16 @@ def short(name: str) -> str:
     return match.group(1) if match else name[:60]
 
 
-def slowest_calls(calls: list[BoundTick], count: int, *options: Any) -> list[int]:
-    """The indices of the `count` slowest of the calls (each from its warm start, its time
-    the second pass's: the first compiles), in order; `options` follow `warm` in each."""
+def slowest_calls(calls: list[BoundTick], count: int, damped: list[bool]) -> list[int]:
+    """The indices of the `count` slowest of the calls (each from its warm start, with
+    `was_damped` damped[i], its time the second pass's: the first compiles), in order."""
     solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
     times: list[float] = []
     for _ in range(2):
         times = []
-        for problem, warm in calls:
+        for (problem, warm), was_damped in zip(calls, damped, strict=True):
             start = time.perf_counter()
-            solve(*problem, warm, *options)
+            solve(*problem, warm, False, was_damped)
             times.append(time.perf_counter() - start)
     return sorted(np.argsort(times)[::-1][:count].tolist())
 
@@ -77,7 +78,8 @@ def main() -> None:
     args = parser.parse_args()
     calls = bound_ticks(args.task)
     solve: Any = active_set.bounded_hierarchy
-    slowest = slowest_calls(calls, args.ticks)
+    damped = [after for _, after, _ in in_order(active_set, calls)]  # (as the tick passes it)
+    slowest = slowest_calls(calls, args.ticks, damped)
     points = entry_points()
     data = Path(CACHE) / "perf.data"
     perf = subprocess.Popen(
@@ -89,7 +91,7 @@ def main() -> None:
     end = time.time() + args.seconds
     while time.time() < end:
         for j in slowest:
-            solve(*calls[j][0], calls[j][1])
+            solve(*calls[j][0], calls[j][1], False, damped[j])
     perf.terminate()
     perf.wait()
     report = subprocess.run(

@@ -99,7 +99,7 @@ def kernel_calls(task: Path, calls: int, damped: bool) -> tuple[Callable[[], Non
     after a damped tick where `damped`), how many, and what they are."""
     problems = bound_ticks(task)
     solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
-    slowest = slowest_calls(problems, calls, False, damped)
+    slowest = slowest_calls(problems, calls, [damped] * len(problems))
 
     def run() -> None:
         for j in slowest:
