@@ -37,7 +37,7 @@ SHARE = Path(
     str(importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share"))
 )
 TALOS = SHARE / "example-robot-data" / "robots" / "talos_data"
-MASKED = ("torso_1_joint", "torso_2_joint", "head_1_joint", "head_2_joint")
+MASKED: tuple[str, ...] = ("torso_1_joint", "torso_2_joint", "head_1_joint", "head_2_joint")
 MASKED += ("gripper_left_joint", "gripper_right_joint")
 HANDS = ("gripper_left_base_link", "gripper_right_base_link")
 FEET = ("left_sole_link", "right_sole_link")

@@ -54,10 +54,11 @@ def count(path: Path) -> None:
 
     for name in COUNTED:
         setattr(active_set, name, counting(name, getattr(active_set, name)))
+    solve: Any = active_set.bounded_hierarchy  # (numba's dispatcher, untyped)
     rows = []
     for problem, warm, was_damped in pickle.loads(path.read_bytes()):
         counts.clear()
-        active_set.bounded_hierarchy(*problem, warm, False, was_damped)
+        solve(*problem, warm, False, was_damped)
         rows.append([counts[name] for name in COUNTED])
     print(json.dumps(rows))
 
