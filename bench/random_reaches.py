@@ -6,7 +6,9 @@ drawn again), every second task with limits.acceleration 20 and braking 2 rad/s^
 task: the ticks where a bound binds, the cascade's ticks and the failures (both should be
 0), each tick's best of `--runs` QP runs after the warm-up (`wbqp.bench.each_tick_best`):
 median, p99, p99 / median and max [us], and the first run's largest distance of the
-multibody ZMP from p_d [mm].
+multibody ZMP from p_d [mm]: over the run (`max_zmp_error_m`), and before its final sample,
+where the ZMP meter takes the robot to keep its last velocity (docs/run-output.md), so
+that its acceleration there is zero.
 
     python bench/random_reaches.py [--robot talos] [--seed 2] [--tasks 24] [--runs 7]
                                    [--keep DIR]
@@ -45,7 +47,7 @@ def main() -> None:
     folder.mkdir(parents=True, exist_ok=True)
     print(
         "| task | acceleration limits | offsets [m] | bound ticks | cascade | failures |"
-        " median | p99 | p99 / median | max | ZMP from p_d [mm] |"
+        " median | p99 | p99 / median | max | ZMP from p_d [mm] | before the final sample |"
     )
     scale = SCALE[args.robot]
     k = 0
@@ -64,20 +66,24 @@ def main() -> None:
             raise SystemExit(f"{path}: the runs differ")
         ticks = best["all"]
         median, p99 = ticks["tick_us_median"], ticks["tick_us_p99"]
+        zmp, zmp_before = zmp_errors_mm(runs[0])
         print(
             f"| reach_{k} | {'yes' if limited else 'no'} | {np.round(left, 2).tolist()}, "
             f"{np.round(right, 2).tolist()} | {best['bounds_active']['ticks']} | "
             f"{sum(r.cascade_ticks for r in runs)} | {sum(r.failures for r in runs)} | "
             f"{median:.1f} | {p99:.1f} | {p99 / median:.2f} | {ticks['tick_us_max']:.1f} | "
-            f"{zmp_error_mm(runs[0]):.1f} |",
+            f"{zmp:.1f} | {zmp_before:.1f} |",
             flush=True,
         )
         k += 1
 
 
-def zmp_error_mm(rec: RunRecord) -> float:
-    """A run's largest distance of the multibody ZMP from p_d [mm]."""
-    return 1e3 * float(summary(rec, Measures(rec))["max_zmp_error_m"])
+def zmp_errors_mm(rec: RunRecord) -> tuple[float, float]:
+    """A run's largest distance of the multibody ZMP from p_d [mm], over the run and before
+    its final sample."""
+    m = Measures(rec)
+    before = np.linalg.norm(m.zmp[:-1] - rec.zmp_ref[:-1], axis=1)
+    return 1e3 * float(summary(rec, m)["max_zmp_error_m"]), 1e3 * float(np.max(before))
 
 
 if __name__ == "__main__":
