@@ -1041,10 +1041,9 @@ def _gram_search(
             f = len(free)
             stage = _stage(rows, spans, k, anchoring, m)
             c, block = stage[2], -1  # (block: the free rate the step stops on)
-            # an undamped level with a pivot for each row: a step that ends in D, or a jump,
-            # meets it; its gradient is then 0, and so are its multipliers (step 3)
-            exact = lam2 == 0.0 and not norm and stage[3] == stage[1] - stage[0]
-            met = landed and exact
+            # an undamped level with a pivot for each row is met at D's optimum (a step that
+            # no bound stops, or a jump): its gradient is then 0, and so are its multipliers
+            met = lam2 == 0.0 and not norm and stage[3] == stage[1] - stage[0]
             if c < f and not landed:  # step 1 in D = Q[:, c:], damped towards the anchor
                 p, ok = _direction(A, b, AF, L, rows, free, x, stage, lam2, target, anchor)
                 if not ok:
@@ -1066,7 +1065,6 @@ def _gram_search(
                 if block >= 0:
                     side[block] = to
                     x[block] = lb[block] if to < 0 else ub[block]
-                met = exact
             landed = False
             if block < 0:  # step 3: the multipliers at the optimum on D
                 if met or _all(decided, held):
