@@ -1,8 +1,8 @@
 """What numba's atomic reference counts cost a task's QP ticks: each tick's best of `--runs`
-runs (`wbqp.bench.run_timed`, after one to warm up), in child processes, alternately with
-the counts atomic (numba's default) and not, `--rounds` times. Prints, per child, the
-median and p99 of the ticks after the warm-up, p99 / median, and the medians of the
-bounds-free and bounds-active ticks [us].
+runs (`wbqp.bench.each_tick_best`, after one run to warm up), in child processes,
+alternately with the counts atomic (numba's default) and not, `--rounds` times. Prints, per
+child, the median and p99 of the ticks after the warm-up, p99 / median, and the medians of
+the bounds-free and bounds-active ticks [us].
 
 The non-atomic counts are numba's own switch for this measurement
 (`numba.core.runtime.nrtdynmod._disable_atomicity`), whose decrement in numba 0.68 returns
@@ -44,24 +44,22 @@ def non_atomic() -> None:
 
 
 def child(task_path: Path, runs: int) -> dict[str, float]:
-    """The figures of one child (the module docstring's)."""
-    import numpy as np
-
-    from wbqp.bench import WARMUP, run_timed
+    """The figures of one child (the module docstring's), from `each_tick_best`."""
+    from wbqp.bench import each_tick_best, run_timed
     from wbqp.taskfile import load_task
 
     task, robot = load_task(task_path)
     run_timed(task, robot, "qp")
-    records = [run_timed(task, robot, "qp") for _ in range(runs)]
-    ticks = np.min([r.tick_time for r in records], axis=0)[1 + WARMUP :] * 1e6
-    active = records[0].active_bounds[1 + WARMUP :] > 0
-    median, p99 = float(np.median(ticks)), float(np.percentile(ticks, 99))
+    parts = each_tick_best([run_timed(task, robot, "qp") for _ in range(runs)])
+    if parts is None:
+        raise SystemExit(f"{task_path}: the runs differ")
+    median, p99 = float(parts["all"]["tick_us_median"]), float(parts["all"]["tick_us_p99"])
     return {
         "median": median,
         "p99": p99,
         "ratio": p99 / median,
-        "free": float(np.median(ticks[~active])) if np.any(~active) else float("nan"),
-        "active": float(np.median(ticks[active])) if np.any(active) else float("nan"),
+        "free": float(parts["bounds_free"].get("tick_us_median", float("nan"))),
+        "active": float(parts["bounds_active"].get("tick_us_median", float("nan"))),
     }
 
 
