@@ -5,7 +5,6 @@ bounds bind: every level's residual to 1e-6, no bound crossed by more than 1e-9.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -15,7 +14,6 @@ from wbqp.bench import bound_ticks, reach_task, recorded_calls
 from wbqp.kernels.linalg import gram, gram_cholesky, level_lq, lq_by_levels
 from wbqp.run import run
 from wbqp.solvers.active_set import (
-    FREE_SHARE,
     SETTLED,
     UNSURE,
     _factor,
@@ -23,7 +21,6 @@ from wbqp.solvers.active_set import (
     _gram_search,
     _held_key,
     _jump,
-    _onset_guess,
     _released,
     _spans,
     _stage,
@@ -176,8 +173,8 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
 def test_recorded_ticks_equal_the_cascade_cold_and_warm(name: str) -> None:
     """Every third of the compiled tick's calls, from its warm start and cold: both equal
-    the cascade, and they are the same rates, damped ticks included (the damping's anchor
-    is the level above's least-norm optimum, wherever the search starts), and part 2's to
+    the cascade, and they are the same rates, damped ticks included (a damped level's
+    optimum is unique, wherever the search starts), and part 2's to
     1e-7 of their size (the residuals alone can miss a rate off along a row that nearly
     depends on the others)."""
     calls = bound_ticks(TASKS / f"{name}.yaml")
@@ -253,7 +250,7 @@ def test_an_unseen_reach_settles_in_the_gram_search_and_equals_part_2(
     name: str, tmp_path: Path
 ) -> None:
     """Reaches drawn at random: an arm stretched near its singularity, damped levels (whose
-    least-norm anchors sit on many acceleration windows' bounds, with limits), and factors
+    damping pulls towards 0, outside many acceleration windows, with limits), and factors
     whose Gram matrix cannot call a pivot (a hand's row within 1e-6 of depending on the
     others on the free rates), there factored by reflections (`level_lq`). Every call
     settles in the Gram search, with the rates of part 2's SVDs to 1e-7: on reach_10's
@@ -528,13 +525,13 @@ def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:
         if rank < 0:
             continue
         k = len(spans)  # the posture level: every row above
-        c = _stage(rows, spans, k, False, A.shape[0])[2]
+        c = _stage(rows, spans, k, A.shape[0])[2]
         guess = side.copy()
         guess[rng.permutation(free)[: int(rng.integers(1, len(free) // 2 + 2))]] = 1
         held = np.flatnonzero(side)
         if len(held) and rng.random() < 0.5:
             guess[rng.choice(held)] = 0  # one freed
-        args = (A, b, spans, k, False, 0.0, xp, np.zeros(n), x, side, lb >= ub, lb, ub, guess)
+        args = (A, b, spans, k, 0.0, xp, x, side, lb >= ub, lb, ub, guess)
         quick, factored = (
             _jump(*args, c, *made(A, side, spans)),
             _jump(*args, 0, *made(A, side, spans)),
@@ -651,30 +648,12 @@ def test_the_tick_after_a_damped_one_gets_the_same_rates_bit_for_bit() -> None:
     assert damped > 20 and undamped > 20
 
 
-def test_an_anchor_not_solved_leaves_a_guess_with_no_rate_held() -> None:
-    """Where no level is damped no anchor is solved, and the trail's anchor rows hold no
-    rate (the next tick's guess: the least-norm point is seldom on a bound), while the
-    levels' rows hold the bounds their stages ended on."""
-    rng = np.random.default_rng(5)
-    seen = 0
-    for _ in range(300):
-        A, b, ends, xp, lb, ub = random_problem(rng)
-        spans = _spans(ends)
-        trail = np.zeros((stages(len(ends)), len(xp)), dtype=np.int64)
-        _, _, status, _ = _gram_search(A, b, spans, xp, lb, ub, COLD, trail, False)
-        levels, anchors = trail[1 : 2 * len(spans) : 2], trail[0 : 2 * len(spans) : 2]
-        damping = lexicographic_lstsq(Reference().levels(A, b, ends, xp), len(xp))[1]
-        if status != SETTLED or any(damping) or not np.any(levels[:-1]):
-            continue
-        assert not np.any(anchors)
-        seen += 1
-    assert seen > 20
-
-
-def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum() -> None:
-    """A first level with freedom left, then a damped one (two rows nearly parallel), with
-    bounds that bind: both searches equal the cascade on proxsuite, which finds the anchor
-    by a least-norm QP of its own, level by level to 1e-6."""
+def test_a_damped_level_below_a_free_one_is_damped_towards_zero() -> None:
+    """A first level with freedom left, then a damped one (two rows nearly parallel). With
+    bounds that bind, both searches equal the cascade on proxsuite (which damps towards
+    x = 0), level by level to 1e-6. With bounds that do not, both are the nullspace
+    projections' (`damped_hierarchy`, which damps the level's step from the level above's
+    least-norm optimum) to 1e-9: the same damping without bounds."""
     rng = np.random.default_rng(11)
     checked = 0
     for _ in range(60):
@@ -682,104 +661,21 @@ def test_a_damped_level_below_a_free_one_is_anchored_at_its_least_norm_optimum()
         A = rng.normal(size=(m0 + m1, n))
         A[m0 + 1] = A[m0] + 3e-3 * rng.normal(size=n)
         b, ends, xp = rng.normal(size=m0 + m1), np.array([m0, m0 + m1]), 0.3 * rng.normal(size=n)
-        centre, width = 0.5 * damped_hierarchy(A, b, ends, xp), rng.uniform(0.05, 0.5, n)
+        free = damped_hierarchy(A, b, ends, xp)
+        centre, width = 0.5 * free, rng.uniform(0.05, 0.5, n)
         lb, ub = np.minimum(centre - width, -0.01), np.maximum(centre + width, 0.01)  # 0 inside
         problem = (A, b, ends, xp, lb, ub)
-        reference, levels, _ = Reference().solve(problem)
+        reference, levels, damping = Reference().solve(problem)
         if reference is None or not np.all(np.isfinite(reference)):
             continue
+        assert damping[1] > 0.0
+        wide = (A, b, ends, xp, free - 1.0, free + 1.0)
         for level_by_level in (False, True):
             x, _, status, _ = solve(problem, COLD, level_by_level)
             assert status == SETTLED
             assert lexicographically_no_worse(x, reference, levels)
+            x, _, status, _ = solve(wide, COLD, level_by_level)
+            assert status == SETTLED
+            np.testing.assert_allclose(x, free, atol=1e-9)
         checked += 1
     assert checked > 40
-
-
-def an_anchor(
-    rng: np.random.Generator, A: np.ndarray, ends: np.ndarray, side: np.ndarray
-) -> tuple[np.ndarray, int, tuple[Any, ...], int] | None:
-    """A random level k >= 1's anchor stage on A: the spans, k, `_factor` of the levels above
-    at `side`, and c, its pivots above; None where A has one level or that factor's pivots
-    are unclear."""
-    spans = _spans(ends)
-    if len(spans) < 2:
-        return None
-    k = int(rng.integers(1, len(spans)))
-    factor = _factor(A, side, spans, k)
-    if factor[5] < 0:
-        return None
-    return spans, k, factor, _stage(factor[4], spans, k, True, A.shape[0])[2]
-
-
-def test_an_anchor_guessed_with_no_rate_held_next_holds_the_bounds_held_above() -> None:
-    """An anchor the tick before did not solve is guessed with no rate held (`_jump`, on a
-    damping's first tick). Where that least-norm point crosses bounds, the next try holds
-    them and every rate the levels above's optimum holds (`side`): a jump that lands
-    after the first try holds all of those, and its point keeps the rows above and the
-    bounds."""
-    rng = np.random.default_rng(3)
-    later = 0
-    for _ in range(400):
-        A, b, ends, _, lb, ub = random_problem(rng)
-        n = A.shape[1]
-        side = np.zeros(n, dtype=np.int64)
-        side[rng.random(n) < 0.3] = -1
-        x = rng.uniform(lb, ub)
-        x[side < 0] = lb[side < 0]
-        stage = an_anchor(rng, A, ends, side)  # (the levels above held at side)
-        if stage is None:
-            continue
-        spans, k, _, c = stage
-        zero, none = np.zeros(n), np.zeros(n, dtype=np.int64)
-        args = (A, b, spans, k, True, 0.0, zero, zero, x, side, lb >= ub, lb, ub, none, c)
-        found, point, held = _jump(*args, *made(A, side, spans))[:3]
-        if not found or not np.any(held):  # (refused, or the least-norm point within bounds)
-            continue
-        assert np.all(held[side != 0] != 0)  # (on the bound the point crossed, if it did)
-        s = spans[k, 0]
-        above = A[:s] @ x
-        np.testing.assert_allclose(A[:s] @ point, above, atol=1e-9 * (1 + np.max(np.abs(above))))
-        assert np.all(point >= lb - 1e-12) and np.all(point <= ub + 1e-12)
-        later += 1
-    assert later > 20
-
-
-def test_an_onset_guess_that_would_hold_too_many_keeps_the_freest_crossed_rates() -> None:
-    """`_onset_guess` where the crossed rates and the levels above's would leave fewer free
-    rates than the pivots above: it holds every rate the levels above hold, and of the
-    crossed ones only those the rows above leave at least FREE_SHARE free (their part off
-    the row space of A[:s], squared: SVD here), the freest first, as many as leave c free."""
-    rng = np.random.default_rng(13)
-    trimmed = 0
-    for _ in range(300):
-        A, _, ends, _, _, _ = random_problem(rng)
-        n = A.shape[1]
-        stage = an_anchor(rng, A, ends, np.zeros(n, dtype=np.int64))  # (the first try's)
-        if stage is None:
-            continue
-        spans, k, (free, _, AF, L, rows, _), c = stage
-        s = spans[k, 0]
-        side = np.where(rng.random(n) < 0.2, -1, 0)
-        crossed = np.where(rng.random(n) < 0.7, rng.choice([-1, 1], n), 0)
-        new = crossed.copy()
-        _onset_guess(AF, L, rows, free, c, side, new)
-        assert np.all(new[side != 0] != 0)  # (on the bound crossed, if crossed)
-        if np.sum((crossed == 0) & (side == 0)) >= c:  # (room for all: all held)
-            assert np.all(new[crossed != 0] != 0)
-            continue
-        _, sv, Vt = np.linalg.svd(A[:s])
-        basis = Vt[: int(np.sum(sv > 1e-10 * sv[0]))]
-        share = 1.0 - np.sum(basis**2, axis=0)  # each rate's part off the rows above
-        candidates = np.flatnonzero((crossed != 0) & (side == 0))
-        kept = candidates[new[candidates] != 0]
-        dropped = candidates[new[candidates] == 0]
-        assert np.all(new[kept] == crossed[kept])
-        assert np.all(share[kept] >= FREE_SHARE - 1e-9)
-        room = n - c - int(np.count_nonzero(side))
-        assert len(kept) == min(max(room, 0), int(np.sum(share[candidates] >= FREE_SHARE - 1e-9)))
-        passed_over = dropped[share[dropped] >= FREE_SHARE - 1e-9]  # (no room left for them)
-        if len(kept) and len(passed_over):
-            assert np.min(share[kept]) >= np.max(share[passed_over]) - 1e-9
-        trimmed += 1
-    assert trimmed > 20

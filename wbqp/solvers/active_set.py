@@ -2,7 +2,7 @@
 cascade of wbqp.solvers.qp, each level solved by a primal active set on the bounds inside
 the nullspace of the levels above.
 
-Level k minimises ||A_k x - b_k||^2 + lambda_k^2 ||x - x_{k-1}||^2 (lambda_k the damping of
+Level k minimises ||A_k x - b_k||^2 + lambda_k^2 ||x||^2 (lambda_k the damping of
 wbqp.solvers.hierarchy, zero away from singularities) with the levels above held at what
 they achieved and lb <= x <= ub; the posture level x = x_posture is last. The level moves
 x, from x_{k-1}, which is feasible, within D: the directions the levels above leave free
@@ -28,8 +28,8 @@ a QP backend instead. D is represented in one of two ways:
     within each level (`wbqp.kernels.linalg.gram_cholesky`; where a row is within 1e-6 of
     depending on the others there, Householder reflections of A_F's rows, `level_lq`, which
     tell a small pivot from none), made once for each set of held rates (`_factor_at`),
-    of the rows a stage reads: its level's and those above (an anchor's, those above only;
-    a quarter of the work where they are half the rows); Q stays implicit, Q[:, :t] =
+    of the rows a stage reads: its level's and those above (a quarter of the work where
+    they are half the rows); Q stays implicit, Q[:, :t] =
     A_F[pivot rows]^T L_P^-T). With c the pivots above level k and r its own, D = Q[:, c:],
     A_k D = L[s:e, c:c+r] (zero beyond), and where every row above has a pivot nu solves
     L_P^T nu = (Q^T g_F)[:c], a triangular system. A held rate
@@ -46,36 +46,31 @@ a QP backend instead. D is represented in one of two ways:
     to step: one reflection more for each rate that joins W, one direction more for each
     that leaves), and the multipliers from Z_k[W]^T mu = Z_k^T g in least squares.
 
-Damping (the cascade's): level k is damped towards the solution of the level before, x_{k-1}*:
-the damped level's, which is unique, or an undamped level's least-norm optimum (found by a
-least-norm level, A = I and b = 0, before the damped one; `QpSolver._cascade` solves a QP
-for it), or x = 0 for the first level. So the result does not depend on where the
-search starts, and a warm start changes only how many steps it takes. The warm start is
-the previous tick's trail, W at the end of each stage (a level, or its anchor): the search
-starts on the bounds the previous tick's solution held (the other rates at 0, or inside
-a window that excludes 0, as acceleration limits make: on its bounds they would hold
-rates the previous tick did not), and it tries the W a stage ended with on the previous
-tick (`_jump`: the stage's optimum with those rates held, the levels above kept at what
-they achieve) at the stage's start where its optimum is unique (an anchor, a damped
-level, the posture level), else where the stage would first change W (a bound joins or
-leaves; where a level has freedom left, the W it ends with depends on the path), but for
-a release from that W itself (its optimum on D is x). Where that point is within the
-bounds (after at most JUMP_TRIES tries, each holding the rates the one before crossed),
-the search goes on from it, at step 3 (it is the stage's optimum on D: step 1 there is
-nil); else from where it was. One jump replaces the bound-by-bound steps of a stage whose
-active set moved little since the previous tick (on acceleration windows, 17 factors a
-tick -> 3). An anchor the previous tick did not need (its level was not damped) is
-guessed with no rate held: the least-norm point is seldom on a bound (on the hands out of
-reach, 420 -> 413 factors over its 240 ticks; 10 -> 6 on the tick where the damping
-starts); where it crosses some, the second try holds them (of them only the freest where
-all would leave too few free) and the rates the levels above's optimum holds
-(`_onset_guess`). A damped level whose jump does not land starts from where its anchor
-started (the levels above's optimum, on its W), not from the anchor: the least-norm point
-leans on many bounds (with acceleration windows, on most of them), which the damped
-level then releases a few at a time, a factor each.
+Damping (the cascade's): a damped level is damped towards x = 0, as damped least squares
+is. Without bounds that is the nullspace projections' damping of the level's step
+(`wbqp.solvers.hierarchy.damped_hierarchy`): x_{k-1} there is orthogonal to what the
+levels above leave free, so ||x||^2 = ||x_{k-1}||^2 + ||x - x_{k-1}||^2 on it. (Towards
+the levels above's least-norm optimum instead, the same without bounds, takes that optimum
+as a stage of its own, a QP: docs/performance.md, "Damped towards zero".) A damped level's
+optimum is unique (its objective is strictly convex), as is the posture level's, so the
+result does not depend on where the search starts, and a warm start changes only how many
+steps it takes. The warm start is the previous tick's trail, W
+at the end of each level: the search starts on the bounds the previous tick's solution
+held (the other rates at 0, or inside a window that excludes 0, as acceleration limits
+make: on its bounds they would hold rates the previous tick did not), and it tries the W a
+stage ended with on the previous tick (`_jump`: the stage's optimum with those rates held,
+the levels above kept at what they achieve) at the stage's start where its optimum is
+unique (a damped level, the posture level), else where the stage would first change W (a
+bound joins or leaves; where a level has freedom left, the W it ends with depends on the
+path), but for a release from that W itself (its optimum on D is x). Where that point is
+within the bounds (after at most JUMP_TRIES tries, each holding the rates the one before
+crossed), the search goes on from it, at step 3 (it is the stage's optimum on D: step 1
+there is nil); else from where it was. One jump replaces the bound-by-bound steps of a
+stage whose active set moved little since the previous tick (on acceleration windows, 17
+factors a tick -> 3).
 
-The helpers of a few lines, and the large ones called from one place (`_held_multipliers`,
-`_onset_guess`), are compiled into their callers (`inline="always"`): a call counts a
+The helpers of a few lines, and the large one called from one place (`_held_multipliers`),
+are compiled into their callers (`inline="always"`): a call counts a
 reference to each array it passes, and numba's reference counts take about a third of a
 damped call's time (`perf` on one G1 call repeated: 36% in NRT_incref and NRT_decref).
 """
@@ -114,7 +109,6 @@ BOUND_TOL = 1e-12  # [rad/s] a jump's rate past its bound (then put on it)
 RELEASE_TOL = 1e-8  # part 2: a released row's part off W's other rows, relative (squared)
 ORTHO_TOL = 1e-12  # part 2: that direction's products with W's rows and D's columns
 RELEASE_SHARE = 0.5  # a wrong multiplier at least this share of the worst's leaves with it
-FREE_SHARE = 0.5  # `_onset_guess`: a crossed rate the rows above leave this free is held
 JUMP_TRIES = 2  # a jump's points tried, each with the rates the one before crossed held
 Stage = tuple[int, int, int, int, int]  # `_stage`'s (s, e, c, r, norm)
 
@@ -254,14 +248,13 @@ def _level(
     side: np.ndarray,
     posture: bool,
     AZ: np.ndarray,
-    anchor: np.ndarray,
 ) -> bool:
     """Steps 1-3 of the module docstring on one level: x and side updated in place; whether
     the level settled. `posture`: A_k = I (the step is then D D^T r: D is orthonormal and
-    the level undamped); AZ: A_k Z, the chain's (D = Z while no rate is held); `anchor`:
-    where the damping pulls. D is made from Z at the start; a rate that joins W takes its
-    row out of D, one reflection (D N, N the nullspace of D's row), and one that leaves
-    adds the direction it frees (`_released`; where that is unclear, D is made anew)."""
+    the level undamped); AZ: A_k Z, the chain's (D = Z while no rate is held). D is made
+    from Z at the start; a rate that joins W takes its row out of D, one reflection (D N, N
+    the nullspace of D's row), and one that leaves adds the direction it frees
+    (`_released`; where that is unclear, D is made anew)."""
     n = len(x)
     D = Z
     fresh = True  # D to be made from Z and W
@@ -271,13 +264,13 @@ def _level(
         if fresh:
             D = _within(Z, ZW) if len(held) else Z
             fresh = False
-        if D.shape[1] > 0:  # step 1, damped towards the anchor, as the cascade is
+        if D.shape[1] > 0:  # step 1, damped towards x = 0, as the cascade is
             Dt = np.ascontiguousarray(D.T)
             if posture:
                 p = mv(D, mv(Dt, bk - x))
             else:
                 M = np.ascontiguousarray(Ak @ D) if len(held) else AZ
-                p = mv(D, _step(M, bk - mv(Ak, x), lam2, mv(Dt, x - anchor)))
+                p = mv(D, _step(M, bk - mv(Ak, x), lam2, mv(Dt, x)))
             alpha, block, to = 1.0, -1, 0  # step 2
             for i in range(n):
                 if side[i] == 0 and p[i] < 0.0 and x[i] + p[i] < lb[i]:
@@ -299,7 +292,7 @@ def _level(
                 continue
         if len(held) == 0:
             return True
-        g = x - bk if posture else tmv(Ak, mv(Ak, x) - bk) + lam2 * (x - anchor)  # step 3
+        g = x - bk if posture else tmv(Ak, mv(Ak, x) - bk) + lam2 * x  # step 3
         mu = _multipliers(ZW, tmv(Z, g))
         tol = MULTIPLIER_TOL * (1.0 + np.max(np.abs(g)))
         worst, most = -1, tol
@@ -525,10 +518,10 @@ def _factor(
 
 
 @njit(cache=True, inline="always")
-def _levels(k: int, anchoring: bool, nlev: int) -> int:
-    """The levels whose rows the stage of level k (its anchor where `anchoring`; k = nlev:
-    the posture level) reads of a factor: those above it, and its own."""
-    return k if anchoring else min(k + 1, nlev)
+def _levels(k: int, nlev: int) -> int:
+    """The levels whose rows the stage of level k (k = nlev: the posture level) reads of a
+    factor: those above it, and its own."""
+    return min(k + 1, nlev)
 
 
 @njit(cache=True)
@@ -661,10 +654,9 @@ def _direction(
     stage: Stage,
     lam2: float,
     target: np.ndarray,
-    anchor: np.ndarray,
 ) -> tuple[np.ndarray, bool]:
     """Step 1 of part 1: the step of the free rates from x to the stage's optimum in
-    D = Q[:, c:], damped by lam2 towards `anchor`, for `stage` = (s, e, c, r, norm): the
+    D = Q[:, c:], damped by lam2 towards x = 0, for `stage` = (s, e, c, r, norm): the
     level's rows s:e, its r pivots from c, and norm = 1 for min ||x - target||^2 (A = I);
     and whether it is well defined (else part 2 decides)."""
     s, e, c, r, norm = stage
@@ -680,7 +672,7 @@ def _direction(
         residual[i] = b[s + i] - residual[i]
     Mt = np.ascontiguousarray(L[s:e, c : c + r].T)
     rhs = mv(Mt, residual)
-    drift = _difference(x, anchor, free)
+    drift = x[free]
     y = _coordinates(AF, L, rows, drift, c + r) if lam2 > 0.0 else drift[:0]
     if lam2 > 0.0:
         for i in range(r):
@@ -688,7 +680,7 @@ def _direction(
     F, ok = _cholesky(gram(Mt), lam2)
     if not ok:
         return drift, False
-    if lam2 > 0.0:  # where the level does not reach: back to the anchor
+    if lam2 > 0.0:  # where the level does not reach: back to 0
         y[c:] += _solve(F, rhs)  # p = Q[:, c:c+r] z - (drift's part off Q[:, :c+r])
         p = _along(AF, L, rows, y, 0)
         for h in range(len(p)):
@@ -698,9 +690,9 @@ def _direction(
 
 
 @njit(cache=True, inline="always")
-def _stage(rows: np.ndarray, spans: np.ndarray, k: int, anchoring: bool, m: int) -> Stage:
-    """`_direction`'s (s, e, c, r, norm) of level k (k = len(spans): the posture level), or
-    of its anchor, on `gram_cholesky`'s pivot rows (those of a level after those above)."""
+def _stage(rows: np.ndarray, spans: np.ndarray, k: int, m: int) -> Stage:
+    """`_direction`'s (s, e, c, r, norm) of level k (k = len(spans): the posture level), on
+    `gram_cholesky`'s pivot rows (those of a level after those above)."""
     s, e = (spans[k, 0], spans[k, 1]) if k < len(spans) else (m, m)
     c = r = 0  # the pivots above level k, and its own
     for row in rows:
@@ -708,8 +700,7 @@ def _stage(rows: np.ndarray, spans: np.ndarray, k: int, anchoring: bool, m: int)
             c += 1
         elif row < e:
             r += 1
-    norm = anchoring or k == len(spans)
-    return s, e, c, 0 if anchoring else r, 1 if norm else 0
+    return s, e, c, r, 1 if k == len(spans) else 0
 
 
 @njit(cache=True, inline="always")
@@ -729,10 +720,8 @@ def _jump(
     b: np.ndarray,
     spans: np.ndarray,
     k: int,
-    anchoring: bool,
     lam2: float,
     target: np.ndarray,
-    anchor: np.ndarray,
     x: np.ndarray,
     side: np.ndarray,
     decided: np.ndarray,
@@ -749,10 +738,7 @@ def _jump(
     ones as in `side`), the levels above kept at what they achieve at x: x' on the held
     bounds, then Q[:, :c] y with L_P y = A_P (x - x') puts the pivot rows above back, then
     step 1 in D. Where that point leaves some free rates' bounds, they join the held ones
-    (for an anchor guessed with no rate held, `_onset_guess`: with the rates `side` holds,
-    but of the crossed ones only the freest where all would leave too few free; 14 -> 7
-    and 15 -> 4 factors where the damping starts on seed 17's reach_15, 18 -> 5 on seed
-    13's reach_5) and it is tried again, up to JUMP_TRIES times. Returns whether a point
+    and it is tried again, up to JUMP_TRIES times. Returns whether a point
     was found (not where the guess is `side`) within the bounds with every row above back
     to JUMP_TOL, it, its sides and `_factor`'s free rates, held ones, A_F, L, pivot rows
     and rank there. c is at most the rank of the rows above on x's free rates F. A try
@@ -760,7 +746,6 @@ def _jump(
     free rates and the rates it moves onto a bound, so those moves span a direction of the
     rows above that its free rates cannot, and the rows cannot come back unless the moves
     cancel along it."""
-    onset = anchoring and _held_count(guess) == 0  # an anchor the tick before did not solve
     new = guess.copy()
     for i in range(len(new)):
         if decided[i] or lb[i] >= ub[i]:
@@ -773,7 +758,7 @@ def _jump(
         if len(new) - _held_count(new) < c:
             return _unfactored(x, side)
         free, held, AF, L, rows, rank = _factor_at(
-            A, new, spans, made, keys, _levels(k, anchoring, len(spans))
+            A, new, spans, made, keys, _levels(k, len(spans))
         )
         refused = (False, x, side, free, held, AF, L, rows, rank)
         if rank < 0:
@@ -781,13 +766,13 @@ def _jump(
         x_new = x.copy()
         for i in held:
             x_new[i] = lb[i] if new[i] < 0 else ub[i]
-        stage = _stage(rows, spans, k, anchoring, A.shape[0])
+        stage = _stage(rows, spans, k, A.shape[0])
         c = stage[2]
         back = _along(AF, L, rows, _forward(L, rows, mv_rows(A, rows[:c], x - x_new)), 0)
         for h in range(len(free)):
             x_new[free[h]] += back[h]
         if c < len(free):
-            p, ok = _direction(A, b, AF, L, rows, free, x_new, stage, lam2, target, anchor)
+            p, ok = _direction(A, b, AF, L, rows, free, x_new, stage, lam2, target)
             if not ok:
                 return refused
             for h in range(len(free)):
@@ -803,52 +788,11 @@ def _jump(
             if x_new[i] < lb[i] - BOUND_TOL or x_new[i] > ub[i] + BOUND_TOL:
                 new[i] = -1 if x_new[i] < lb[i] else 1
                 within = False
-        if not within and onset:
-            _onset_guess(AF, L, rows, free, c, side, new)
         if within:
             for i in free:
                 x_new[i] = min(max(x_new[i], lb[i]), ub[i])
             return True, x_new, new, free, held, AF, L, rows, rank
     return refused
-
-
-@njit(cache=True, inline="always")
-def _onset_guess(
-    AF: np.ndarray,
-    L: np.ndarray,
-    rows: np.ndarray,
-    free: np.ndarray,
-    c: int,
-    side: np.ndarray,
-    new: np.ndarray,
-) -> None:
-    """The second try of an anchor guessed with no rate held (a damping's first tick), in
-    `new`, which holds the rates its least-norm point crossed (on the bounds crossed): plus
-    the rates `side` holds (the levels above's optimum: the least-norm point leans on those
-    bounds as well). Where that leaves fewer than c rates free (c: the pivots above), of the
-    crossed rates it keeps only those that the rows above leave mostly free (their part off
-    Q[:, :c], squared, at least FREE_SHARE), the freest first, as many as leave c free: a
-    rate the rows above fix (a leg's, between the feet) moves as they need, and holding it
-    would refuse the try. (A_F = L Q^T on the free rates `free` of the first try.)"""
-    for i in range(len(new)):
-        if new[i] == 0:
-            new[i] = side[i]
-    if len(new) - _held_count(new) >= c:
-        return
-    share = np.full(len(new), -1.0)  # each crossed rate's part off Q[:, :c], squared
-    for h in range(len(free)):
-        i = free[h]
-        if new[i] != 0 and side[i] == 0:  # (crossed: `side` does not hold it)
-            q = _forward(L, rows, AF[rows[:c], h])  # (Q^T e_h)[:c] = L_P^-1 A_F[rows[:c], h]
-            share[i] = max(0.0, 1.0 - np.dot(q, q))  # (-1: not crossed, or held above)
-    room = len(free) - c - np.count_nonzero(side[free])  # (what the held rates above leave)
-    for i in np.argsort(-share):
-        if share[i] < 0.0:
-            break
-        if room > 0 and share[i] >= FREE_SHARE:
-            room -= 1
-        else:
-            new[i] = 0
 
 
 @njit(cache=True, inline="always")
@@ -875,7 +819,6 @@ def _held_multipliers(
     stage: Stage,
     lam2: float,
     target: np.ndarray,
-    anchor: np.ndarray,
 ) -> tuple[np.ndarray, float]:
     """Step 3 of part 1: the held rates' multipliers at the stage's optimum on D, signed so
     that over tol is wrong (g = A_<k^T nu + E_W mu, g the stage's gradient), and tol. Where
@@ -893,7 +836,7 @@ def _held_multipliers(
         g = tmv(A[s:e], error)
         if lam2 > 0.0:
             for h in range(len(g)):
-                g[h] += lam2 * (x[h] - anchor[h])
+                g[h] += lam2 * x[h]
     most = 0.0
     for h in range(len(g)):
         most = max(most, abs(g[h]))
@@ -904,7 +847,7 @@ def _held_multipliers(
         else:
             q = tmv(L[s:e, :s], error)
             if lam2 > 0.0:
-                drift = _coordinates(AF, L, rows, _difference(x, anchor, free), s)
+                drift = _coordinates(AF, L, rows, x[free], s)
                 for j in range(s):
                     q[j] += lam2 * drift[j]
         nu = _back_substitute(L, rows, q)
@@ -984,54 +927,33 @@ def _gram_search(
             return x, side, UNSURE, False
     decided = lb >= ub  # a held rate whose multiplier has the right sign on a level above
     status = SETTLED
-    previous = -1.0  # the damping of the level before (-1: none)
-    zero = np.zeros(n)
-    anchor = zero
-    x_above, side_above = x, side  # where the anchor started: the levels above's optimum
     covered = nlev  # the levels of the factor at hand
-    for item in range(2 * nlev + 2):  # level k's anchor (if it needs one), then level k
-        k = item // 2
+    for k in range(nlev + 1):  # the levels, then the posture level
         lam2 = damping[k]
-        anchoring = item % 2 == 0
-        row = item if k < nlev else stages - 2 + item % 2  # its row of the trail (the
-        # posture level's, written whether or not it is solved, is the last: the final sides)
-        if lam2 < 0.0 or (anchoring and not (k < nlev and lam2 > 0.0 and previous == 0.0)):
-            if anchoring:  # an anchor not solved: the next tick's guess, no rate held
-                trail[row, :] = 0
-            else:  # a level with no freedom left is not solved
-                _set_row(trail, row, side)
+        row = k if k < nlev else stages - 1  # its row of the trail (the posture level's,
+        # written whether or not it is solved, is the last: the final sides)
+        if lam2 < 0.0:  # a level with no freedom left is not solved
+            _set_row(trail, row, side)
             continue
-        norm = anchoring or k == nlev  # min ||x - target||^2: A = I, undamped
-        target = zero if anchoring else x_posture
+        norm = k == nlev  # min ||x - x_posture||^2: A = I, undamped
         s = spans[k, 0] if k < nlev else m  # the level's first row
-        anchored = not norm and lam2 > 0.0 and previous == 0.0  # (its anchor just solved)
-        if anchoring:
-            x_above, side_above = x.copy(), side.copy()
-        if not norm:
-            anchor = zero if previous < 0.0 else x.copy()
-            previous = lam2
-        else:
-            lam2 = 0.0
         settled = False
-        needed = _levels(k, anchoring, nlev)  # the levels of a factor the stage reads
+        needed = _levels(k, nlev)  # the levels of a factor the stage reads
         landed = False  # x is the stage's optimum on D (a jump's point): step 1 is nil
         guessing = len(warm) == stages  # try the previous tick's W at the stage's end instead
         if guessing and (norm or lam2 > 0.0):  # (`_jump`): at once where the stage's optimum
             guessing = False  # is unique (so is its W, but for degeneracy), else at the
-            c = _stage(rows, spans, k, anchoring, m)[2] if rank >= 0 else 0  # stage's first
+            c = _stage(rows, spans, k, m)[2] if rank >= 0 else 0  # stage's first
             guess = warm[row]  # change of W; c: the pivots above, for `_jump`'s shortcut
             # (`_jump`'s arguments and results one by one: a tuple of them costs reference
             # counts, 2.5% of the search)
             jumped, xj, sj, fj, hj, AFj, Lj, rj, kj = _jump(
-                A, b, spans, k, anchoring, lam2, target, anchor,  # (the stage's)
+                A, b, spans, k, lam2, x_posture,  # (the stage's)
                 x, side, decided, lb, ub, guess, c, made, keys,
             )  # fmt: skip
             if jumped:
                 x, side, free, held, AF, L, rows, rank = xj, sj, fj, hj, AFj, Lj, rj, kj
                 landed, covered = True, needed
-        if anchored and not landed:  # from the levels above's optimum, not the anchor's
-            x, side = x_above, side_above  # (which holds the rates the least-norm point
-            covered = 0  # leans on)
         if covered < needed:
             free, held, AF, L, rows, rank = _factor_at(A, side, spans, made, keys, needed)
             covered = needed
@@ -1039,13 +961,13 @@ def _gram_search(
             if rank < 0:
                 return x, side, UNSURE, False
             f = len(free)
-            stage = _stage(rows, spans, k, anchoring, m)
+            stage = _stage(rows, spans, k, m)
             c, block = stage[2], -1  # (block: the free rate the step stops on)
             # an undamped level with a pivot for each row is met at D's optimum (a step that
             # no bound stops, or a jump): its gradient is then 0, and so are its multipliers
             met = lam2 == 0.0 and not norm and stage[3] == stage[1] - stage[0]
-            if c < f and not landed:  # step 1 in D = Q[:, c:], damped towards the anchor
-                p, ok = _direction(A, b, AF, L, rows, free, x, stage, lam2, target, anchor)
+            if c < f and not landed:  # step 1 in D = Q[:, c:], damped towards x = 0
+                p, ok = _direction(A, b, AF, L, rows, free, x, stage, lam2, x_posture)
                 if not ok:
                     return x, side, UNSURE, False
                 alpha, to = 1.0, 0  # step 2
@@ -1079,7 +1001,7 @@ def _gram_search(
                     if rank0 < 0 or not _damping_of(L0, rows0, spans, n)[1]:
                         return x, side, UNSURE, False
                 mu, tol = _held_multipliers(
-                    A, b, AF, L, rows, L0, rows0, free, held, side, x, stage, lam2, target, anchor
+                    A, b, AF, L, rows, L0, rows0, free, held, side, x, stage, lam2, x_posture
                 )
                 if guessing and _same(warm[row], side):  # (no jump back to the W a release
                     guessing = False  # leaves: its optimum on D is x, its multipliers these)
@@ -1101,7 +1023,7 @@ def _gram_search(
                 guessing = False
                 fewer = c - 1 if block >= 0 else c  # (a rate joined W: rank down 1 at most)
                 jumped, xj, sj, fj, hj, AFj, Lj, rj, kj = _jump(
-                    A, b, spans, k, anchoring, lam2, target, anchor,  # (the stage's)
+                    A, b, spans, k, lam2, x_posture,  # (the stage's)
                     x, side, decided, lb, ub, warm[row], fewer, made, keys,
                 )  # fmt: skip
                 if jumped:
@@ -1146,26 +1068,14 @@ def _level_by_level(
         Z = ZN
     x, side = _start(lb, ub, warm)
     status = SETTLED
-    previous = -1.0  # the damping of the level before (-1: none)
-    zero = np.zeros(n)
     norm = bool(True)  # noqa: UP018 (`_level`'s flag not a literal: compiled once, not twice)
     for k in range(1, len(chain)):
         start, end = spans[k]
-        lam2 = damping[k]
-        if (  # the anchor: the least-norm optimum so far
-            lam2 > 0.0
-            and previous == 0.0
-            and not _level(np.eye(0), zero, 0.0, x, chain[k], lb, ub, side, norm, chain[k], zero)
-        ):
-            status = NOT_SETTLED
-        anchor = zero if previous < 0.0 else x.copy()
         Ak = np.ascontiguousarray(A[start:end])
-        if not _level(
-            Ak, b[start:end], lam2, x, chain[k], lb, ub, side, not norm, products[k], anchor
-        ):
+        lam2 = damping[k]
+        if not _level(Ak, b[start:end], lam2, x, chain[k], lb, ub, side, not norm, products[k]):
             status = NOT_SETTLED
-        previous = lam2
-    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, norm, Z, zero):
+    if Z.shape[1] > 0 and not _level(np.eye(0), x_posture, 0.0, x, Z, lb, ub, side, norm, Z):
         status = NOT_SETTLED  # the posture level: A = I, undamped, the last
     return x, side, status, max(damping) > 0.0
 
@@ -1241,9 +1151,9 @@ def projection_first(
 
 @njit(cache=True)
 def stages(levels: int) -> int:
-    """The rows of `bounded_hierarchy`'s trail for `levels` levels (len(ends)): each level's
-    anchor and the level, then the posture level's two."""
-    return 2 * levels + 2
+    """The rows of `bounded_hierarchy`'s trail for `levels` levels (len(ends)): each level's,
+    then the posture level's."""
+    return levels + 1
 
 
 @njit(cache=True)

@@ -269,10 +269,9 @@ class QpSolver:
     def _cascade(
         self, levels: list[Level], damping: list[float], lb: FloatArray, ub: FloatArray
     ) -> FloatArray | None:
-        """Level k: min ||A_k x - b_k||^2 + lambda_k^2 ||x - x_{k-1}*||^2 under the levels above,
-        x_{k-1}* the level above's solution; where that level is undamped, its least-norm
-        optimum (min ||x||^2 under the levels so far, a QP of its own: the regularisation
-        alone picks it only to the backend's tolerance), as wbqp.solvers.active_set does."""
+        """Level k: min ||A_k x - b_k||^2 + lambda_k^2 ||x||^2 under the levels above and the
+        bounds, as wbqp.solvers.active_set does (without bounds, the damping of
+        `lexicographic_lstsq`'s steps)."""
         n = levels[0].A.shape[1]
         eq_A: list[FloatArray] = []
         eq_b: list[FloatArray] = []
@@ -283,11 +282,6 @@ class QpSolver:
             g = -level.A.T @ level.b
             A = np.vstack(eq_A) if eq_A else None
             b = np.concatenate(eq_b) if eq_b else None
-            if x is not None and damping[k] > 0.0 and damping[k - 1] == 0.0:
-                anchor = self.backend.solve(len(levels) + k, np.eye(n), np.zeros(n), A, b, lb, ub)
-                x = x if anchor is None else anchor
-            if x is not None:
-                g -= damping[k] * x
             solved = self.backend.solve(k, H, g, A, b, lb, ub)
             if solved is None:
                 return x  # None on the first level: a real failure
