@@ -8,8 +8,11 @@ each from its own warm start, in their order; the best of seven passes per call,
 
 `--against DIR` times DIR's wbqp/solvers/active_set.py beside this one in the same process
 (e.g. `git worktree add ../old HEAD~1`), passes interleaved: this VM's speed moves by up to
-2x between runs, so compare within one. (A checkout whose `bounded_hierarchy` takes no
-`was_damped` is called without it.)
+2x between runs, so compare within one. Each search starts from its own warm starts: a
+call whose recorded warm start is the trail of the call before (as the compiled tick
+chains them) starts from the trail that search left, so that a search whose Ws differ is
+not timed from another's (`in_order`, `chains`). (A checkout whose `bounded_hierarchy`
+takes no `was_damped` is called without it.)
 """
 
 from __future__ import annotations
@@ -45,15 +48,24 @@ def load(checkout: Path) -> ModuleType:
     return module
 
 
-def in_order(module: ModuleType, calls: list[BoundTick]) -> Iterator[tuple[float, bool, Any]]:
+def in_order(
+    module: ModuleType, calls: list[BoundTick], chained: list[bool] | None = None
+) -> Iterator[tuple[float, bool, Any]]:
     """Each call run in order, from its warm start, and where the module takes it,
     `was_damped` as the compiled tick passes it: whether the call before was damped, where
     this one's warm start is that call's trail (the tick after it). Yields its time [s],
-    that `was_damped` and `bounded_hierarchy`'s result."""
+    that `was_damped` and `bounded_hierarchy`'s result. `chained` (`chains`): which calls'
+    warm starts are the trail the call before left; those start from the module's own
+    trail instead, and the others from the recorded one in the module's rows (its last row
+    in each: a cold start's rows are all the same), so that another search is timed from
+    its own warm starts."""
     solve: Any = module.bounded_hierarchy  # (numba's dispatcher, untyped)
     told = "was_damped" in inspect.signature(solve.py_func).parameters
     left, damped = np.zeros((0, 0), dtype=np.int64), False
-    for problem, warm in calls:
+    for j, (problem, warm) in enumerate(calls):
+        if chained is not None:
+            rows = module.stages(len(problem[2]))
+            warm = left if chained[j] else np.repeat(warm[-1:], rows if len(warm) else 0, axis=0)
         after = damped and np.array_equal(warm, left)
         arguments = (*problem, warm, False, after) if told else (*problem, warm)
         start = time.perf_counter()
@@ -63,20 +75,34 @@ def in_order(module: ModuleType, calls: list[BoundTick]) -> Iterator[tuple[float
         left, damped = result[1], result[3]
 
 
-def one_pass(module: ModuleType, calls: list[BoundTick]) -> np.ndarray:
+def chains(calls: list[BoundTick]) -> list[bool]:
+    """For each call, whether its recorded warm start is the trail that this checkout's
+    search left on the call before (`in_order`'s `chained`)."""
+    marks, left = [], np.zeros((0, 0), dtype=np.int64)
+    solved = in_order(wbqp.solvers.active_set, calls)
+    for (_, warm), (_, _, result) in zip(calls, solved, strict=True):
+        marks.append(len(warm) > 0 and np.array_equal(warm, left))
+        left = result[1]
+    return marks
+
+
+def one_pass(
+    module: ModuleType, calls: list[BoundTick], chained: list[bool] | None = None
+) -> np.ndarray:
     """Each call's time [s], in order (`in_order`)."""
-    return np.array([seconds for seconds, _, _ in in_order(module, calls)])
+    return np.array([seconds for seconds, _, _ in in_order(module, calls, chained)])
 
 
 def kernel_us(modules: list[ModuleType], calls: list[BoundTick]) -> list[np.ndarray]:
     """Each module's best time per call over PASSES passes [us], the modules' passes
-    interleaved."""
+    interleaved, each module from its own warm starts (`chains`)."""
+    chained = chains(calls)
     for module in modules:
-        one_pass(module, calls[:1])  # compiled before timing, in the form timed
+        one_pass(module, calls[:1], chained[:1])  # compiled before timing, in the form timed
     times = np.full((len(modules), len(calls)), np.inf)
     for _ in range(PASSES):
         for i, module in enumerate(modules):
-            times[i] = np.minimum(times[i], one_pass(module, calls))
+            times[i] = np.minimum(times[i], one_pass(module, calls, chained))
     return [row * 1e6 for row in times]
 
 
