@@ -1,10 +1,11 @@
 """The active set (wbqp.solvers.active_set) against the reference cascade (proxsuite at
-1e-10, and daqp) on random hierarchies and on ticks recorded from the shipped tasks where
+1e-12, and daqp) on random hierarchies and on ticks recorded from the shipped tasks where
 bounds bind: every level's residual to 1e-6, no bound crossed by more than 1e-9."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -32,7 +33,7 @@ from wbqp.solvers.active_set import (
     projection_first,
     stages,
 )
-from wbqp.solvers.backends import make_backend
+from wbqp.solvers.backends import Backend, ProxsuiteBackend, make_backend
 from wbqp.solvers.hierarchy import damped_hierarchy, qp_equality_solution
 from wbqp.solvers.qp import Level, QpSolver, lexicographic_lstsq
 from wbqp.taskfile import load_task
@@ -43,12 +44,29 @@ Problem = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.n
 COLD = np.zeros((0, 0), dtype=np.int64)  # no warm start
 
 
+REFERENCE_TOLERANCE = 1e-12  # proxsuite's eps_abs in the reference
+
+
+class TightProxsuite(ProxsuiteBackend):
+    """proxsuite at REFERENCE_TOLERANCE. At the product's 1e-10, on one random hierarchy
+    (seed 0's trial 17: a damped first level of two nearly parallel rows, then infeasible
+    levels) about one solve in ten ends with the first level's A x 1.3e-10 off, which frees
+    the third level's residual by 3.8e-5, where part 1, part 2 and daqp agree to 2e-8; at
+    1e-12, none in 40."""
+
+    def _fresh(self, n: int, n_eq: int) -> Any:
+        qp = super()._fresh(n, n_eq)
+        qp.settings.eps_abs = REFERENCE_TOLERANCE
+        return qp
+
+
 class Reference:
-    """The cascade of QpSolver on a backend (proxsuite at 1e-10, or daqp), on levels given
-    as arrays."""
+    """The cascade of QpSolver on a backend (proxsuite at REFERENCE_TOLERANCE, or daqp), on
+    levels given as arrays."""
 
     def __init__(self, backend: str = "proxsuite") -> None:
-        self.backend = make_backend(backend)
+        tight = backend == "proxsuite"
+        self.backend: Backend = TightProxsuite() if tight else make_backend(backend)
         self.regularization = 0.0
 
     def levels(self, A: np.ndarray, b: np.ndarray, ends: np.ndarray, xp: np.ndarray) -> list[Level]:
@@ -108,7 +126,7 @@ def lexicographically_no_worse(x: np.ndarray, reference: np.ndarray, levels: lis
 
 def assert_equal_to_the_cascade(problem: Problem, x: np.ndarray, daqp: bool = True) -> None:
     """x within the bounds to 1e-9, and lexicographically no worse than the cascade on
-    proxsuite (1e-10) and on daqp: every level's residual equal to 1e-6, unless a backend
+    proxsuite (1e-12) and on daqp: every level's residual equal to 1e-6, unless a backend
     left a level above short of its optimum (proxsuite by its tolerance, 2e-8, which frees
     the levels below by up to 1e-5; daqp on some near-degenerate ticks). proxsuite's answer
     is always compared; daqp's is not where it solved another problem: where it crosses a
