@@ -50,7 +50,7 @@ REFERENCE_TOLERANCE = 1e-12  # proxsuite's eps_abs in the reference
 class TightProxsuite(ProxsuiteBackend):
     """proxsuite at REFERENCE_TOLERANCE. At the product's 1e-10, on one random hierarchy
     (seed 0's trial 17: a damped first level of two nearly parallel rows, then infeasible
-    levels) about one solve in ten ends with the first level's A x 1.3e-10 off, which frees
+    levels) one solve in ten to twenty ends with the first level's A x 1.3e-10 off, which frees
     the third level's residual by 3.8e-5, where part 1, part 2 and daqp agree to 2e-8; at
     1e-12, none in 40."""
 
