@@ -5,7 +5,6 @@ bounds bind: every level's residual to 1e-6, no bound crossed by more than 1e-9.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -44,20 +43,11 @@ Problem = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.n
 COLD = np.zeros((0, 0), dtype=np.int64)  # no warm start
 
 
-REFERENCE_TOLERANCE = 1e-12  # proxsuite's eps_abs in the reference
-
-
-class TightProxsuite(ProxsuiteBackend):
-    """proxsuite at REFERENCE_TOLERANCE. At the product's 1e-10, on one random hierarchy
-    (seed 0's trial 17: a damped first level of two nearly parallel rows, then infeasible
-    levels) one solve in ten to twenty ends with the first level's A x 1.3e-10 off, which frees
-    the third level's residual by 3.8e-5, where part 1, part 2 and daqp agree to 2e-8; at
-    1e-12, none in 40."""
-
-    def _fresh(self, n: int, n_eq: int) -> Any:
-        qp = super()._fresh(n, n_eq)
-        qp.settings.eps_abs = REFERENCE_TOLERANCE
-        return qp
+# proxsuite's eps_abs in the reference. At the product's 1e-10, on one random hierarchy (seed
+# 0's trial 17: a damped first level of two nearly parallel rows, then infeasible levels) one
+# solve in ten to twenty ends with the first level's A x 1.3e-10 off, which frees the third
+# level's residual by 3.8e-5, where part 1, part 2 and daqp agree to 2e-8; at 1e-12, none in 40.
+REFERENCE_TOLERANCE = 1e-12
 
 
 class Reference:
@@ -66,7 +56,9 @@ class Reference:
 
     def __init__(self, backend: str = "proxsuite") -> None:
         tight = backend == "proxsuite"
-        self.backend: Backend = TightProxsuite() if tight else make_backend(backend)
+        self.backend: Backend = (
+            ProxsuiteBackend(tolerance=REFERENCE_TOLERANCE) if tight else make_backend(backend)
+        )
         self.regularization = 0.0
 
     def levels(self, A: np.ndarray, b: np.ndarray, ends: np.ndarray, xp: np.ndarray) -> list[Level]:

@@ -44,14 +44,16 @@ class Backend(Protocol):
 class ProxsuiteBackend:
     name = "proxsuite"
 
-    def __init__(self, warm_start: bool = False) -> None:
+    def __init__(self, warm_start: bool = False, tolerance: float = TOLERANCE) -> None:
+        """`tolerance`: proxsuite's absolute primal/dual residual (eps_abs)."""
         self.warm_start = warm_start
+        self.tolerance = tolerance
         self._qps: dict[int, tuple[tuple[int, int], Any]] = {}
 
     def _fresh(self, n: int, n_eq: int) -> Any:
         qp = proxsuite.proxqp.dense.QP(n, n_eq, 0, True)
         settings = qp.settings
-        settings.eps_abs = TOLERANCE
+        settings.eps_abs = self.tolerance
         settings.eps_rel = 0.0
         # The cascade's problems are feasible by construction, and the infeasibility test
         # misfires on them: the default 1e-4 is the size of one tick's rates (NOTES), and even
