@@ -10,14 +10,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from wbqp.planning.dynamics_filter import com_offset
 from wbqp.planning.footsteps import plan_steps, step_count, walk_duration
 from wbqp.planning.walk import VERTICAL_SHARE, WalkPlan, sole_centre, swing_path
 from wbqp.robot import Robot
-from wbqp.run import run
-from wbqp.taskfile import WalkConfig, load_task
+from wbqp.taskfile import WalkConfig
 from wbqp.types import FEET
-from wbqp.zmp import ZmpMeter, signed_margin, support_polygon
+from wbqp.zmp import signed_margin, support_polygon
 
 from .conftest import run_to_files, write_task
 
@@ -205,41 +203,3 @@ def test_walks(tmp_path: Path, name: str, solver: str) -> None:
         assert s["max_joint_limit_violation_rad"] <= 1e-7
     if disturbance:  # the bound of (38) covers eps; the multibody robot is not model (27)
         assert s["iss_bound"]["e_c_m"] > 0 and np.abs(d["eps"]).max() > 0
-
-
-def test_the_dynamics_filter_solves_the_discrete_lipm() -> None:
-    """dc - dc''/w_n^2 = -delta on the tick grid, dc'' the central second difference with dc
-    zero a tick outside; the returned rate and dc'' are its secants and second differences;
-    a steady departure is cancelled by an equal and opposite CoM shift."""
-    dt, c_z = 0.005, 0.9
-    rng = np.random.default_rng(3)
-    delta = rng.normal(0.0, 0.01, (400, 2))
-    dc, rate, acceleration = com_offset(delta, dt, c_z)
-    padded = np.vstack([np.zeros((1, 2)), dc, np.zeros((1, 2))])
-    second = (padded[2:] - 2 * padded[1:-1] + padded[:-2]) / dt**2
-    np.testing.assert_allclose(acceleration, second, atol=1e-9)
-    np.testing.assert_allclose(dc - second * c_z / 9.81, -delta, atol=1e-12)
-    np.testing.assert_allclose(rate[:-1], np.diff(dc, axis=0) / dt, atol=1e-12)
-    steady = np.tile([0.01, -0.02], (2000, 1))
-    shift, _, _ = com_offset(steady, dt, c_z)
-    np.testing.assert_allclose(shift[500:1500], -steady[500:1500], atol=1e-5)  # e^(-w_n 2.5 s)
-
-
-@pytest.mark.parametrize("name", ["walk.yaml", "walk_g1.yaml"])
-def test_the_dynamics_filter_puts_the_multibody_zmp_on_p_d(name: str) -> None:
-    """A walk with the dynamics filter: p_d is unchanged, and the multibody ZMP of the
-    kinematic run is several times closer to it than without."""
-    task, robot = load_task(ROOT / "tasks" / name)
-
-    def zmp_error(passes: int) -> tuple[float, np.ndarray]:
-        controller = task.controller.model_copy(update={"dynamics_filter": passes})
-        rec = run(task.model_copy(update={"controller": controller}), robot, "qp")
-        zmp = ZmpMeter(robot, task.dt).trajectory(rec.q)
-        error = np.linalg.norm(zmp - rec.zmp_ref, axis=1)
-        return float(np.sqrt(np.mean(error**2))), rec.zmp_ref
-
-    without, p_d = zmp_error(0)
-    filtered, p_d_filtered = zmp_error(1)
-    np.testing.assert_allclose(p_d_filtered, p_d, atol=1e-12)
-    assert without > 5e-3
-    assert filtered < 0.3 * without

@@ -71,7 +71,7 @@ from wbqp.solvers.active_set import bounded_hierarchy, stages
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.hierarchy import damped_hierarchy
 from wbqp.solvers.qp import QpSolver
-from wbqp.taskfile import ControllerConfig, TaskFile, WalkPhase, load_task
+from wbqp.taskfile import ControllerConfig, TaskFile, load_task
 from wbqp.tasks import ComTask, PostureTask, Task, TaskStack
 from wbqp.tick import Tick, make_tick
 from wbqp.types import FEET, FloatArray
@@ -202,7 +202,7 @@ class Controller:
             task.controller.force_gain,
         )
         for _ in range(task.controller.dynamics_filter):
-            ctl._filter_walks(task)
+            ctl._filter_phases(task)
         return ctl
 
     @classmethod
@@ -338,12 +338,12 @@ class Controller:
             solution=sol,
         )
 
-    def _filter_walks(self, task: TaskFile) -> None:
+    def _filter_phases(self, task: TaskFile) -> None:
         """One pass of the dynamics filter: the task run kinematically from q0 (fed its own
-        q_next), the multibody ZMP's departure from the LIPM over each walk phase, and from
-        the next reset on, the walks' CoM references corrected by it
-        (wbqp.planning.dynamics_filter). A run that breaks down leaves the references as
-        they were: the run proper reports why."""
+        q_next), the multibody ZMP's departure from the LIPM over each phase (at the
+        phase's LIPM height, `Scenario.heights`), and from the next reset on, the CoM
+        references of every phase corrected by it (wbqp.planning.dynamics_filter). A run
+        that breaks down leaves the references as they were: the run proper reports why."""
         self.reset()
         scenario = self.scenario
         assert isinstance(scenario, Scenario)
@@ -355,13 +355,10 @@ class Controller:
             self.reset()
             return
         motion = np.array(qs)
-        walks = [i for i, phase in enumerate(scenario.phases) if isinstance(phase, WalkPhase)]
+        starts = scenario.phase_starts
         departures = {
-            i: self.meter.departure(
-                motion[scenario.phase_starts[i] : scenario.phase_starts[i + 1] + 1],
-                plan.lipm.c_z,
-            )
-            for i, plan in zip(walks, scenario.walks, strict=True)
+            i: self.meter.departure(motion, c_z)[starts[i] : starts[i + 1] + 1]
+            for i, c_z in scenario.heights.items()
         }
         robot = self.robot
         self._source = lambda: Scenario(task, robot, departures)

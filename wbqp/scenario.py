@@ -27,6 +27,7 @@ from numba.experimental import structref
 
 from wbqp.kernels.record import Record
 from wbqp.kinematics import Kinematics
+from wbqp.planning.dynamics_filter import com_offset
 from wbqp.planning.footsteps import walk_duration
 from wbqp.planning.walk import SwingTable, WalkPlan
 from wbqp.robot import Robot
@@ -218,10 +219,29 @@ def phase_duration(phase: MotionPhase | WalkPhase) -> float:
 class MotionPlan:
     """A motion phase, from the robot as it is at the phase start."""
 
-    def __init__(self, phase: MotionPhase, kin: Kinematics) -> None:
+    def __init__(
+        self,
+        phase: MotionPhase,
+        kin: Kinematics,
+        dt: float,
+        ticks: int,
+        departure: FloatArray | None = None,
+    ) -> None:
+        """`departure`: the ZMP's departure from the LIPM at the phase's `ticks` ticks of
+        period dt [s] and the one after, measured on an earlier run at the height `c_z` (the
+        CoM's at the phase start), for the dynamics filter: c_d, c_d' and c_d'' are corrected
+        by its `com_offset` (rows past those are dropped, missing rows are zero); p_d is
+        unchanged."""
         self.phase = phase
         self.limbs = {name: pin.SE3(kin.placement(name)) for name in kin.limbs}
         self.com = kin.c.copy()
+        self.c_z = float(self.com[2])  # [m] the LIPM height of the dynamics filter
+        self.offset: tuple[FloatArray, FloatArray, FloatArray] | None = None
+        if departure is not None:
+            delta = np.zeros((ticks + 1, 2))
+            rows = min(len(delta), len(departure))
+            delta[:rows] = departure[:rows]
+            self.offset = com_offset(delta, dt, self.c_z)
         self.com_goal = self.com.copy()
         if phase.com is not None:
             if phase.com.offset is not None:
@@ -258,15 +278,18 @@ class MotionPlan:
         self._offsets = np.array([o for _, _, _, o, _ in self.targets]).reshape(-1, 3)
         self._turning = bool(self.body_rotvec.any())
 
-    def advance(self, refs: References, t: float, duration: float, dt: float) -> None:
-        """`refs` (this phase's, from `at`) moved on to t [s]: what changes within a phase
-        (the CoM, the body, the targets), the same values `at` gives, in place."""
+    def advance(self, refs: References, k: int, duration: float, dt: float) -> None:
+        """`refs` (this phase's, from `at`) moved on to the phase's tick k: what changes
+        within a phase (the CoM, the body, the targets), the same values `at` gives, in
+        place."""
+        t = k * dt
         s, ds, dds = min_jerk(t, duration, dt)
         move_linear(
             s, ds, dds, self.com, self.com_goal, refs.com, refs.com_velocity,
             refs.com_acceleration, refs.zmp, self._index, self._begins, self._offsets,
             refs.ref_pos, refs.ref_twist,
         )  # fmt: skip
+        self._correct(k, refs.com, refs.com_velocity, refs.com_acceleration)
         if self._turning:
             refs.body_rotation[:] = pin.exp3(s * self.body_rotvec) @ self.body
             refs.body_angular_velocity[:] = ds * self.body_rotvec
@@ -279,9 +302,19 @@ class MotionPlan:
             pose.placement.translation = refs.ref_pos[i]
             pose.twist[:] = refs.ref_twist[i]
 
-    def at(
-        self, index: int, t: float, duration: float, dt: float, base_limb: LimbName
-    ) -> References:
+    def _correct(self, k: int, com: FloatArray, com_v: FloatArray, com_a: FloatArray) -> None:
+        """The dynamics filter's correction at the phase's tick k, in place (p_d, computed
+        before it, stays)."""
+        if self.offset is not None:
+            row = min(k, len(self.offset[0]) - 1)
+            dc, rate, acceleration = self.offset
+            com[:2] += dc[row]
+            com_v[:2] += rate[row]
+            com_a[:2] += acceleration[row]
+
+    def at(self, index: int, k: int, duration: float, dt: float, base_limb: LimbName) -> References:
+        """The references at the phase's tick k."""
+        t = k * dt
         s, ds, dds = min_jerk(t, duration, dt)
         delta = self.com_goal - self.com
         com, com_v, com_a = self.com + s * delta, ds * delta, dds * delta
@@ -299,6 +332,8 @@ class MotionPlan:
         poses.update(self.free_feet)
         supports = self.support
         turning = self.body_rotvec.any()
+        zmp = com[:2] - com_a[:2] * com[2] / GRAVITY
+        self._correct(k, com, com_v, com_a)
         return References(
             phase=index,
             support=supports,
@@ -306,7 +341,7 @@ class MotionPlan:
             com=com,
             com_velocity=com_v,
             com_acceleration=com_a,
-            zmp=com[:2] - com_a[:2] * com[2] / GRAVITY,
+            zmp=zmp,
             body_rotation=(
                 pin.exp3(s * self.body_rotvec) @ self.body if turning else self.body.copy()
             ),
@@ -400,8 +435,9 @@ class Scenario:
     def __init__(
         self, task: TaskFile, robot: Robot, departures: Mapping[int, FloatArray] | None = None
     ) -> None:
-        """`departures`: per walk phase index, the ZMP's departure from the LIPM at its ticks
-        (wbqp.zmp.ZmpMeter.departure of an earlier run), for the dynamics filter."""
+        """`departures`: per phase index, the ZMP's departure from the LIPM at its ticks
+        (wbqp.zmp.ZmpMeter.departure of an earlier run at the phase's `heights`), for the
+        dynamics filter."""
         self.task = task
         self.departures = dict(departures or {})
         self.robot = robot
@@ -416,6 +452,7 @@ class Scenario:
         self.held: dict[LimbName, pin.SE3] = {}  # support feet: where their support began
         self.last_held: dict[LimbName, pin.SE3] = {}  # each foot's last support placement
         self.walks: list[WalkPlan] = []
+        self.heights: dict[int, float] = {}  # [m] per phase planned: its LIPM height c_z
         self.packer = Packer()
         self._refs: References | None = None  # a phase's (a walk segment's), moved on in place
         self._segment = -1  # the walk segment of _refs
@@ -433,7 +470,10 @@ class Scenario:
         phase = self.phases[index]
         if index != self._plan_index:
             if isinstance(phase, MotionPhase):
-                self._plan = MotionPlan(phase, kin)
+                self._plan = MotionPlan(
+                    phase, kin, self.dt, self.phase_ticks[index], self.departures.get(index)
+                )
+                self.heights[index] = self._plan.c_z
             else:
                 self._plan = WalkPhasePlan(
                     phase,
@@ -444,16 +484,17 @@ class Scenario:
                     self.departures.get(index),
                 )
                 self.walks.append(self._plan.plan)
+                self.heights[index] = self._plan.plan.lipm.c_z
             self._plan_index = index
             self._span = int(self.phase_starts[index]), int(self.phase_starts[index + 1])
         plan = self._plan
         if isinstance(plan, MotionPlan):
-            t = (tick - self._span[0]) * self.dt
+            k = tick - self._span[0]
             duration = self.phase_ticks[index] * self.dt
             if self._refs is not None and self._refs.phase == index:
-                plan.advance(self._refs, t, duration, self.dt)
+                plan.advance(self._refs, k, duration, self.dt)
                 return self._refs
-            refs = plan.at(index, t, duration, self.dt, self.task.base_limb)
+            refs = plan.at(index, k, duration, self.dt, self.task.base_limb)
         else:
             assert plan is not None
             k = tick - self._span[0]
