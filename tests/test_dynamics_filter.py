@@ -34,13 +34,24 @@ def test_the_dynamics_filter_solves_the_discrete_lipm() -> None:
     steady = np.tile([0.01, -0.02], (2000, 1))
     shift, _, _ = com_offset(steady, dt, c_z)
     np.testing.assert_allclose(shift[500:1500], -steady[500:1500], atol=1e-5)  # e^(-w_n 2.5 s)
+    # a free end: dc a tick after the last row is the last row's, and a steady departure is
+    # cancelled up to the end
+    dc, rate, acceleration = com_offset(delta, dt, c_z, free_end=True)
+    padded = np.vstack([np.zeros((1, 2)), dc, dc[-1:]])
+    second = (padded[2:] - 2 * padded[1:-1] + padded[:-2]) / dt**2
+    np.testing.assert_allclose(acceleration, second, atol=1e-9)
+    np.testing.assert_allclose(dc - second * c_z / 9.81, -delta, atol=1e-12)
+    assert np.all(rate[-1] == 0.0)
+    shift, _, _ = com_offset(steady, dt, c_z, free_end=True)
+    np.testing.assert_allclose(shift[500:], -steady[500:], atol=1e-5)
 
 
 def test_a_motion_phase_is_corrected_by_its_departure() -> None:
     """A motion phase given a departure delta: at each of its ticks, c_d, c_d' and c_d''
     are those without it plus `com_offset`'s dc, its rate and dc'' (at the phase's LIPM
     height, the CoM's at its start), over the phase's ticks and the one after (a shorter
-    delta counts as zero past its end); p_d and the other phases are unchanged."""
+    delta counts as zero past its end; zero a tick after, as the phase is not the last);
+    p_d and the other phases are unchanged. The last phase's dc is free at its end."""
     task, robot = load_task(ROOT / "tasks" / "single_support_reach.yaml")
     plain = Scenario(task, robot)
     rng = np.random.default_rng(5)
@@ -67,6 +78,14 @@ def test_a_motion_phase_is_corrected_by_its_departure() -> None:
         )
         assert b.com[2] == a.com[2]
     assert filtered.heights == {i: float(kin.c[2]) for i in range(len(task.phases))}
+    last = len(task.phases) - 1
+    steady = np.full((plain.phase_ticks[last] + 1, 2), 0.01)
+    ending = Scenario(task, robot, {last: steady})
+    for tick in range(plain.n_ticks + 1):
+        shift = ending.at(tick, kin).com[:2] - plain.at(tick, kin).com[:2]
+    free, _, _ = com_offset(steady, task.dt, float(kin.c[2]), free_end=True)
+    np.testing.assert_allclose(shift, free[-1], atol=1e-15)
+    assert np.all(free[-1] < -0.006)  # not back to 0 at the end (0.5 s of a 0.3 s lag)
 
 
 @pytest.mark.parametrize(

@@ -226,12 +226,13 @@ class MotionPlan:
         dt: float,
         ticks: int,
         departure: FloatArray | None = None,
+        last: bool = False,
     ) -> None:
         """`departure`: the ZMP's departure from the LIPM at the phase's `ticks` ticks of
         period dt [s] and the one after, measured on an earlier run at the height `c_z` (the
         CoM's at the phase start), for the dynamics filter: c_d, c_d' and c_d'' are corrected
-        by its `com_offset` (rows past those are dropped, missing rows are zero); p_d is
-        unchanged."""
+        by its `com_offset` (rows past those are dropped, missing rows are zero; free at the
+        end where the phase is the task's `last`); p_d is unchanged."""
         self.phase = phase
         self.limbs = {name: pin.SE3(kin.placement(name)) for name in kin.limbs}
         self.com = kin.c.copy()
@@ -241,7 +242,7 @@ class MotionPlan:
             delta = np.zeros((ticks + 1, 2))
             rows = min(len(delta), len(departure))
             delta[:rows] = departure[:rows]
-            self.offset = com_offset(delta, dt, self.c_z)
+            self.offset = com_offset(delta, dt, self.c_z, free_end=last)
         self.com_goal = self.com.copy()
         if phase.com is not None:
             if phase.com.offset is not None:
@@ -471,7 +472,12 @@ class Scenario:
         if index != self._plan_index:
             if isinstance(phase, MotionPhase):
                 self._plan = MotionPlan(
-                    phase, kin, self.dt, self.phase_ticks[index], self.departures.get(index)
+                    phase,
+                    kin,
+                    self.dt,
+                    self.phase_ticks[index],
+                    self.departures.get(index),
+                    last=index == len(self.phases) - 1,
                 )
                 self.heights[index] = self._plan.c_z
             else:

@@ -23,10 +23,12 @@ from wbqp.types import FloatArray
 
 
 def com_offset(
-    delta: FloatArray, dt: float, c_z: float
+    delta: FloatArray, dt: float, c_z: float, free_end: bool = False
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """dc, its secant rate over the next tick (0 on the last row) and dc'' (each (n, 2)) for
-    the departure delta (n, 2) [m] at ticks of period dt [s], CoM height c_z [m]."""
+    the departure delta (n, 2) [m] at ticks of period dt [s], CoM height c_z [m]; with
+    `free_end`, dc a tick after the last row is the last row's (nothing follows to start
+    from dc = 0: the task's last phase) instead of 0."""
     delta = np.asarray(delta, dtype=float)
     n = len(delta)
     r = c_z / (GRAVITY * dt * dt)  # 1 / (w_n^2 dt^2)
@@ -34,6 +36,8 @@ def com_offset(
     bands[0, 1:] = -r
     bands[1] = 1.0 + 2.0 * r
     bands[2, :-1] = -r
+    if free_end:
+        bands[1, -1] = 1.0 + r
     dc = np.asarray(solve_banded((1, 1), bands, -delta))
     rate = np.zeros_like(dc)
     rate[:-1] = (dc[1:] - dc[:-1]) / dt
