@@ -15,6 +15,7 @@ from wbqp.bench import RecordingQpSolver
 from wbqp.command import build_command
 from wbqp.controller import Controller
 from wbqp.limits import ON_BOUND, JointLimits
+from wbqp.record import Measures, summary
 from wbqp.robot import Robot
 from wbqp.run import run
 from wbqp.solvers.qp import QpSolver
@@ -136,6 +137,34 @@ def test_acceleration_limits_keep_the_window_and_give_way_to_the_stops(talos: Ro
         assert np.all(lb >= lo) and np.all(ub <= hi) and np.all(lb <= ub)
 
 
+def test_jerk_limits_keep_their_window_and_give_way_to_the_other_limits(talos: Robot) -> None:
+    """Each rate's bounds are the position, velocity and acceleration bounds cut to
+    2 q'_prev - q'_prev2 +- j_max dt^2 (the rate the last acceleration leads to); where that
+    window misses those bounds, the rate is held at the nearest one of them."""
+    a_max, j_max = 30.0, 2000.0
+    accelerated = JointLimits(talos, braking=A_MAX, acceleration=a_max)
+    limited = JointLimits(talos, braking=A_MAX, acceleration=a_max, jerk=j_max)
+    rng = np.random.default_rng(7)
+    q = talos.q_nominal.copy()
+    q[7:] = limited.q_min + rng.random(len(limited.q_min)) * (limited.q_max - limited.q_min)
+    step, cases = j_max * DT * DT, np.zeros(2, dtype=int)
+    for spread in (0.1, 10.0):  # windows mostly inside the bounds, then mostly outside
+        rates = rng.normal(0.0, spread, len(q) - 7)
+        before = rates + rng.normal(0.0, spread * a_max * DT, len(rates))
+        lo, hi = accelerated.bounds(q, DT, rates)
+        lb, ub = limited.bounds(q, DT, rates, before)
+        centre = 2.0 * rates - before
+        inside = (centre - step <= hi) & (centre + step >= lo)
+        cases += np.count_nonzero(inside), np.count_nonzero(~inside)
+        np.testing.assert_allclose(lb[inside], np.maximum(lo, centre - step)[inside])
+        np.testing.assert_allclose(ub[inside], np.minimum(hi, centre + step)[inside])
+        above, below = centre - step > hi, centre + step < lo
+        assert np.all(lb[above] == hi[above]) and np.all(ub[above] == hi[above])
+        assert np.all(lb[below] == lo[below]) and np.all(ub[below] == lo[below])
+        assert np.all(lb >= lo) and np.all(ub <= hi) and np.all(lb <= ub)
+    assert cases.min() > 10  # both kinds of window met
+
+
 def test_a_run_with_acceleration_limits_changes_no_rate_faster(tmp_path: Path) -> None:
     """The right hand out of reach with limits.acceleration 40 rad/s^2: between ticks no
     joint rate (from the recorded configurations) changes by more than a_max dt (to the
@@ -149,6 +178,35 @@ def test_a_run_with_acceleration_limits_changes_no_rate_faster(tmp_path: Path) -
     assert json.loads(js.read_text())["max_joint_limit_violation_rad"] <= 1e-9
 
 
+def test_a_run_with_jerk_limits_changes_no_acceleration_faster(tmp_path: Path) -> None:
+    """The right hand out of reach with limits.acceleration 40 rad/s^2 and limits.jerk 2000
+    rad/s^3: between ticks a joint's acceleration (from the recorded configurations, to the
+    contacts' correction) changes by more than j_max dt only where its position or velocity
+    bound holds it (the jerk window gives way there: a rate arriving at its speed limit stops
+    accelerating); its rate never by more than a_max dt; no joint leaves its range; without
+    the jerk limits the accelerations change several times faster."""
+
+    def rates_of(limits: str) -> tuple[np.ndarray, np.ndarray, Robot]:
+        path = write_task(tmp_path, FAR_RIGHT.replace("dt: 0.005\n", f"dt: 0.005\n{limits}\n"))
+        task, robot = load_task(path)
+        rec = run(task, robot, "qp")
+        assert summary(rec, Measures(rec))["max_joint_limit_violation_rad"] <= 1e-9
+        rest = np.zeros((2, robot.model.nv - 6))
+        return np.vstack([rest, np.diff(rec.q[:, 7:], axis=0) / DT]), rec.q, robot
+
+    rates, q, robot = rates_of("limits: {acceleration: 40.0, jerk: 2000.0}")
+    jerk = np.abs(np.diff(rates, 2, axis=0))  # row k: the change into the rates of tick k
+    stops, held = JointLimits(robot, braking=A_MAX), 0
+    for k, i in np.argwhere(jerk > 2000.0 * DT * DT + 1e-6):
+        lo, hi = stops.bounds(q[k], DT)
+        assert min(abs(rates[k + 2, i] - lo[i]), abs(rates[k + 2, i] - hi[i])) < 1e-6
+        held += 1
+    assert 0 < held < 20
+    assert np.abs(np.diff(rates, axis=0)).max() <= 40.0 * DT + 1e-6
+    free, _, _ = rates_of("limits: {acceleration: 40.0}")
+    assert np.count_nonzero(np.abs(np.diff(free, 2, axis=0)) > 2000.0 * DT * DT + 1e-6) > 5 * held
+
+
 @pytest.mark.parametrize("a_max", [0.0, -1.0, float("nan"), "fast"])
 def test_a_bad_acceleration_limit_is_refused(a_max: object) -> None:
     from wbqp.errors import ArgumentError
@@ -156,6 +214,28 @@ def test_a_bad_acceleration_limit_is_refused(a_max: object) -> None:
 
     with pytest.raises(ArgumentError, match=r"AccelerationLimit\.a_max"):
         AccelerationLimit(a_max)  # type: ignore[arg-type]
+
+
+def test_bounds_of_a_configuration_of_another_size_are_refused(talos: Robot) -> None:
+    """`JointLimits.bounds` at a configuration, or with rates, of the wrong size raises
+    ArgumentError naming the argument (the compiled bounds would read past the limits)."""
+    from wbqp.errors import ArgumentError
+
+    limits = JointLimits(talos, acceleration=20.0, jerk=1000.0)
+    n = len(limits.q_min)
+    with pytest.raises(ArgumentError, match=rf"JointLimits\.bounds q: .*shape \({n + 8},\)"):
+        limits.bounds(np.zeros(n + 8), DT)
+    with pytest.raises(ArgumentError, match=r"JointLimits\.bounds rates_before"):
+        limits.bounds(talos.q_nominal, DT, np.zeros(n), np.zeros(n + 1))
+
+
+@pytest.mark.parametrize("j_max", [0.0, -1.0, float("inf"), None])
+def test_a_bad_jerk_limit_is_refused(j_max: object) -> None:
+    from wbqp.errors import ArgumentError
+    from wbqp.limits import JerkLimit
+
+    with pytest.raises(ArgumentError, match=r"JerkLimit\.j_max"):
+        JerkLimit(j_max)  # type: ignore[arg-type]
 
 
 def test_acceleration_limits_and_gentle_braking_keep_the_zmp_on_p_d(tmp_path: Path) -> None:
@@ -168,6 +248,23 @@ def test_acceleration_limits_and_gentle_braking_keep_the_zmp_on_p_d(tmp_path: Pa
     assert run_to_files(write_task(tmp_path, text), npz, js) == 0
     d = np.load(npz)
     assert np.linalg.norm(d["zmp"] - d["zmp_ref"], axis=1).max() < 15e-3
+    assert np.count_nonzero(d["active_bounds"]) > 200
+    assert json.loads(js.read_text())["max_joint_limit_violation_rad"] <= 1e-9
+
+
+def test_jerk_limits_and_the_dynamics_filter_keep_the_zmp_nearer_p_d(tmp_path: Path) -> None:
+    """The same with limits.jerk 2000 rad/s^3 and one pass of the dynamics filter: the
+    filter takes out the arms' steady departure from the LIPM, and the jerk limits the kick
+    of a rate leaving its bound (a one-tick turn of its acceleration); the multibody ZMP
+    stays within 11 mm of p_d (9.3 measured, against 12.1 without both, 16.5 with the
+    filter alone and 14.1 with the jerk limits alone), the limits never crossed."""
+    text = (TASKS / "hands_out_of_reach.yaml").read_text()
+    limits = "limits: {acceleration: 20.0, braking: 2.0, jerk: 2000.0}"
+    smooth = f"dt: 0.005\n{limits}\ncontroller: {{dynamics_filter: 1}}\n"
+    npz, js = tmp_path / "k.npz", tmp_path / "k.json"
+    assert run_to_files(write_task(tmp_path, text.replace("dt: 0.005\n", smooth)), npz, js) == 0
+    d = np.load(npz)
+    assert np.linalg.norm(d["zmp"] - d["zmp_ref"], axis=1).max() < 11e-3
     assert np.count_nonzero(d["active_bounds"]) > 200
     assert json.loads(js.read_text())["max_joint_limit_violation_rad"] <= 1e-9
 

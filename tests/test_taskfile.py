@@ -135,6 +135,12 @@ CASES = [
         [],
     ),
     (
+        "jerk limit too large",
+        ("dt: 0.005", "dt: 0.005\nlimits: {jerk: 1.0e9}"),
+        "limits.jerk",
+        ["100000000"],
+    ),
+    (
         "fractional filter passes",
         ("dt: 0.005", "dt: 0.005\ncontroller: {dynamics_filter: 1.5}"),
         "controller.dynamics_filter",

@@ -79,6 +79,7 @@ _PUBLIC = {
     "JointHoldTask": "wbqp.tasks",
     "PostureTask": "wbqp.tasks",
     "AccelerationLimit": "wbqp.limits",
+    "JerkLimit": "wbqp.limits",
     "PositionLimit": "wbqp.limits",
     "VelocityLimit": "wbqp.limits",
 }
@@ -103,6 +104,7 @@ __all__ = [  # noqa: RUF022 (the order of _PUBLIC)
     "JointHoldTask",
     "PostureTask",
     "AccelerationLimit",
+    "JerkLimit",
     "PositionLimit",
     "VelocityLimit",
 ]
@@ -117,7 +119,7 @@ if TYPE_CHECKING:
         TaskFileError,
         WbqpError,
     )
-    from wbqp.limits import AccelerationLimit, PositionLimit, VelocityLimit
+    from wbqp.limits import AccelerationLimit, JerkLimit, PositionLimit, VelocityLimit
     from wbqp.robot import Robot, load_robot
     from wbqp.taskfile import TaskFile, load_task
     from wbqp.tasks import (

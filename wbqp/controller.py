@@ -121,6 +121,7 @@ def qp_options(task: TaskFile) -> dict[str, Any]:
         "position_limits": task.limits.position,
         "velocity_limits": task.limits.velocity,
         "acceleration_limit": task.limits.acceleration,
+        "jerk_limit": task.limits.jerk,
         "braking": task.limits.braking,
         "posture_gain": task.qp.posture_gain,
         "unconstrained_first": task.qp.unconstrained_first,

@@ -10,6 +10,11 @@ the rates of the tick before, so that a bound switching on changes the rates by 
 a_max dt a tick instead of at once (the CoM's acceleration, hence the ZMP, would jump). They
 give way to the position and velocity limits where both cannot hold: the rate closest to
 the acceleration window within those.
+Jerk limits (an addition, off unless asked for): |q' - 2 q'_prev + q'_prev2| <= j_max dt^2,
+q'_prev2 the rates two ticks before, so that an acceleration changes by at most j_max dt a
+tick: a rate leaving its bound (its acceleration would turn from -a_max to +a_max at once)
+no longer kicks the ZMP in one tick. They give way to the limits above, as the
+acceleration limits do.
 A joint found outside its range may only move back towards it.
 """
 
@@ -62,7 +67,17 @@ class AccelerationLimit:
         self.a_max = float(a_max)
 
 
-Limit = PositionLimit | VelocityLimit | AccelerationLimit
+class JerkLimit:
+    """|q'_k - 2 q'_{k-1} + q'_{k-2}| <= j_max dt^2 on every joint, j_max [rad/s^3] (module
+    docstring)."""
+
+    def __init__(self, j_max: float) -> None:
+        if not (isinstance(j_max, int | float) and np.isfinite(j_max) and j_max > 0):
+            raise ArgumentError("JerkLimit.j_max", repr(j_max), "a finite j_max > 0 [rad/s^3]")
+        self.j_max = float(j_max)
+
+
+Limit = PositionLimit | VelocityLimit | AccelerationLimit | JerkLimit
 
 
 class JointLimits:
@@ -72,17 +87,25 @@ class JointLimits:
     @classmethod
     def of(cls, robot: Robot, limits: Sequence[Limit]) -> JointLimits:
         for i, limit in enumerate(limits):
-            if not isinstance(limit, PositionLimit | VelocityLimit | AccelerationLimit):
+            if not isinstance(limit, PositionLimit | VelocityLimit | AccelerationLimit | JerkLimit):
                 raise ArgumentError(
                     f"limits[{i}]",
                     repr(limit)[:60],
-                    "PositionLimit, VelocityLimit or AccelerationLimit",
+                    "PositionLimit, VelocityLimit, AccelerationLimit or JerkLimit",
                 )
         position = [limit for limit in limits if isinstance(limit, PositionLimit)]
         braking = min((limit.braking for limit in position), default=0.0)
         velocity = any(isinstance(limit, VelocityLimit) for limit in limits)
         accelerations = [limit.a_max for limit in limits if isinstance(limit, AccelerationLimit)]
-        return cls(robot, bool(position), velocity, braking, min(accelerations, default=0.0))
+        jerks = [limit.j_max for limit in limits if isinstance(limit, JerkLimit)]
+        return cls(
+            robot,
+            bool(position),
+            velocity,
+            braking,
+            min(accelerations, default=0.0),
+            min(jerks, default=0.0),
+        )
 
     def __init__(
         self,
@@ -91,14 +114,17 @@ class JointLimits:
         velocity: bool = True,
         braking: float = 20.0,
         acceleration: float = 0.0,
+        jerk: float = 0.0,
     ) -> None:
         """`braking`: the deceleration before a stop [rad/s^2]; `acceleration`: a_max of the
-        acceleration limits [rad/s^2] (0: none)."""
+        acceleration limits [rad/s^2] (0: none); `jerk`: j_max of the jerk limits [rad/s^3]
+        (0: none)."""
         model = robot.model
         self.position = position
         self.velocity = velocity
         self.braking = braking  # a_max [rad/s^2]
         self.acceleration = acceleration  # [rad/s^2], 0: no acceleration limits
+        self.jerk = jerk  # [rad/s^3], 0: no jerk limits
         self.q_min = np.asarray(model.lowerPositionLimit[7:], dtype=float)
         self.q_max = np.asarray(model.upperPositionLimit[7:], dtype=float)
         v_max = np.asarray(model.velocityLimit[6:], dtype=float)
@@ -108,10 +134,26 @@ class JointLimits:
         self.names = tuple(model.names[j] for j in range(2, model.njoints))
 
     def bounds(
-        self, q: FloatArray, dt: float, rates: FloatArray | None = None
+        self,
+        q: FloatArray,
+        dt: float,
+        rates: FloatArray | None = None,
+        rates_before: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """(lb, ub) on q' [rad/s] at configuration q (`joint_bounds`), `rates` the joint rates
-        of the tick before (for the acceleration limits; none: at rest)."""
+        of the tick before (for the acceleration and jerk limits; none: at rest) and
+        `rates_before` those of the tick before it (for the jerk limits; none: at rest)."""
+        n = len(self.q_min)
+        for name, value, size in (
+            ("q", q, 7 + n),
+            ("rates", rates, n),
+            ("rates_before", rates_before, n),
+        ):
+            if value is not None and np.shape(value) != (size,):
+                raise ArgumentError(
+                    f"JointLimits.bounds {name}", f"shape {np.shape(value)}", f"shape ({size},)"
+                )
+        rest = np.zeros(n)
         return joint_bounds(
             q[7:],
             dt,
@@ -121,8 +163,10 @@ class JointLimits:
             self.position,
             self.velocity,
             self.braking,
-            np.zeros(len(self.q_min)) if rates is None else rates,
+            rest if rates is None else rates,
             self.acceleration,
+            rest if rates_before is None else rates_before,
+            self.jerk,
         )
 
     def active(self, x: FloatArray, lb: FloatArray, ub: FloatArray) -> list[str]:
@@ -147,9 +191,12 @@ def joint_bounds(
     braking: float,
     rates: np.ndarray,
     acceleration: float,
+    rates_before: np.ndarray,
+    jerk: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The module docstring's bounds, joint by joint; `rates` the joint rates of the tick
-    before, `acceleration` a_max (0: no acceleration limits)."""
+    before, `acceleration` a_max (0: no acceleration limits), `rates_before` the joint rates
+    of the tick before that, `jerk` j_max (0: no jerk limits)."""
     n = len(joints)
     lb, ub = np.empty(n), np.empty(n)
     for i in range(n):
@@ -165,6 +212,9 @@ def joint_bounds(
         if acceleration > 0:  # within [lo, hi], as near the window as they allow
             step = acceleration * dt
             lo, hi = min(max(lo, rates[i] - step), hi), max(min(hi, rates[i] + step), lo)
+        if jerk > 0:  # around the rate the last acceleration leads to, within [lo, hi]
+            centre, step = 2.0 * rates[i] - rates_before[i], jerk * dt * dt
+            lo, hi = min(max(lo, centre - step), hi), max(min(hi, centre + step), lo)
         lb[i], ub[i] = lo, hi
     return lb, ub
 

@@ -69,6 +69,8 @@ class LimitsConfig(StrictModel):
     velocity: Flag = True
     # addition: |q'_k - q'_{k-1}| <= acceleration dt on every joint (wbqp.limits; 0: none)
     acceleration: Annotated[Real, within(0.0, 1e6)] = 0.0  # [rad/s^2]
+    # addition: |q'_k - 2 q'_{k-1} + q'_{k-2}| <= jerk dt^2 on every joint (0: none)
+    jerk: Annotated[Real, within(0.0, 1e8)] = 0.0  # [rad/s^3]
     # addition: the deceleration a joint brakes at before a stop (wbqp.limits; 0: none)
     braking: Annotated[Real, within(0.0, 1e6)] = 20.0  # [rad/s^2]
 

@@ -54,11 +54,13 @@ CONSTANTS = (
     # the resolution: which one, the limbs' columns, posture and joint limits (full model)
     *("qp", "shortcut", "active_set", "cols", "ncols", "posture_gain", "q_nominal"),
     *("q_min", "q_max"),
-    *("v_max", "position_limits", "velocity_limits", "braking", "acceleration"),
+    *("v_max", "position_limits", "velocity_limits", "braking", "acceleration", "jerk"),
     # the tree (wbqp.tree.Tree)
     *("joints", "axes", "placements", "inertias", "frame_joints", "frame_placements"),
     # the outputs
     *("v", "u", "twists", "w_d", "bounds", "residuals", "trail", "damped", "on_bounds"),
+    # the joint rates two ticks before (the jerk limits'; k.v holds the tick before's)
+    "rates_before",
 )
 
 
@@ -140,7 +142,10 @@ def compiled_tick(
             k.braking,
             k.v[6:],  # the rates of the tick before (the output buffer, not yet refilled)
             k.acceleration,
+            k.rates_before,
+            k.jerk,
         )
+        k.rates_before[:] = k.v[6:]
         if not k.shortcut and not k.active_set:
             return CASCADE, q, 0
         x_posture = k.posture_gain * (k.q_nominal - q[7:])
@@ -303,11 +308,12 @@ class CompiledTick(Tick):
                 lim.velocity,
                 lim.braking,
                 lim.acceleration,
+                lim.jerk,
             )
             posture: tuple[Any, ...] = (self.qp.posture_gain, self.qp.q_nominal)
             shortcut, active_set = self.qp.unconstrained_first, self.qp.active_set
         else:
-            limits = (np.full(nj, np.inf), False, False, 0.0, 0.0)
+            limits = (np.full(nj, np.inf), False, False, 0.0, 0.0, 0.0)
             posture = (0.0, np.zeros(nj))
             shortcut = active_set = False
         self._solver_args: tuple[Any, ...] = (
@@ -330,6 +336,7 @@ class CompiledTick(Tick):
         self.trail = np.zeros((stages(N_SLOTS), nj), dtype=np.int64)  # the active set's warm start
         self.damped = np.zeros(1, dtype=np.bool_)  # whether the tick before was damped
         self.on_bounds = np.zeros(nj, dtype=np.int64)  # the joint rates on a bound
+        self.rates_before = np.zeros(nj)  # the joint rates two ticks before (jerk limits)
         self._kin: Kinematics | None = None
         self._constants: TickConstants | None = None
 
@@ -346,7 +353,7 @@ class CompiledTick(Tick):
             *self._solver_args,
             *(t.joints, t.axes, t.placements, t.inertias, t.frame_joints, t.frame_placements),
             *(self.v, self.u, self.twists, self.w_d, self.bounds, self.residuals),
-            *(self.trail, self.damped, self.on_bounds),
+            *(self.trail, self.damped, self.on_bounds, self.rates_before),
         )
 
     def __call__(

@@ -125,6 +125,7 @@ class QpSolver:
         position_limits: bool = True,
         velocity_limits: bool = True,
         acceleration_limit: float = 0.0,
+        jerk_limit: float = 0.0,
         braking: float = 20.0,
         posture_gain: float = 1.0,
         unconstrained_first: bool = True,
@@ -134,17 +135,19 @@ class QpSolver:
     ) -> None:
         """`backend`: ACTIVE_SET (wbqp.solvers.active_set; the cascade on CASCADE_FALLBACK
         where it does not settle) or the cascade's QP backend; `acceleration_limit` a_max
-        [rad/s^2] (0: none), `braking` the deceleration before a stop [rad/s^2]; `limits`
-        replaces the position, velocity, acceleration and braking settings when given."""
+        [rad/s^2] (0: none), `jerk_limit` j_max [rad/s^3] (0: none), `braking` the
+        deceleration before a stop [rad/s^2]; `limits` replaces the position, velocity,
+        acceleration, jerk and braking settings when given."""
         self.robot = robot
         self.active_set = backend == ACTIVE_SET
         self.backend: Backend = make_backend(
             CASCADE_FALLBACK if self.active_set else backend, warm_start
         )
         self.limits = limits or JointLimits(
-            robot, position_limits, velocity_limits, braking, acceleration_limit
+            robot, position_limits, velocity_limits, braking, acceleration_limit, jerk_limit
         )
         self.rates: FloatArray | None = None  # the last `solve`'s joint rates (acceleration limits)
+        self.rates_before: FloatArray | None = None  # the `solve` before's (jerk limits)
         self.trail = np.zeros((stages(N_SLOTS), robot.model.nv - 6), dtype=np.int64)  # warm start
         self.damped = np.zeros(1, dtype=np.bool_)  # whether the tick before was damped
         self.posture_gain = posture_gain
@@ -154,9 +157,9 @@ class QpSolver:
         self.cols, self.ncols = robot.limb_cols, robot.limb_ncols
 
     def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
-        lb, ub = self.limits.bounds(kin.q, dt, self.rates)
+        lb, ub = self.limits.bounds(kin.q, dt, self.rates, self.rates_before)
         sol = self.finish(kin, cmd, lb, ub)
-        self.rates = sol.v[6:].copy()
+        self.rates, self.rates_before = sol.v[6:].copy(), self.rates
         return sol
 
     def finish(self, kin: Kinematics, cmd: Command, lb: FloatArray, ub: FloatArray) -> Solution:
