@@ -2,7 +2,8 @@
 hands sent to offsets drawn at random (Talos: left in [0.35, 0.7] x [-0.1, 0.35] x
 [0.1, 0.45] m, right the same with y in [-0.35, 0.1]; G1, whose hand reaches 0.45 m from
 its shoulder to Talos's 0.78: 0.6 of those; a draw the task file's reach check refuses is
-drawn again), every second task with limits.acceleration 20 and braking 2 rad/s^2. Per
+drawn again), every second task with limits.acceleration 20 and braking 2 rad/s^2 (with
+`--smooth`, also limits.jerk 2000 rad/s^3 and one pass of the dynamics filter). Per
 task: the ticks where a bound binds, the cascade's ticks and the failures (both should be
 0), each tick's best of `--runs` QP runs after the warm-up (`wbqp.bench.each_tick_best`):
 median, p99, p99 / median and max [us], and the first run's largest distance of the
@@ -11,7 +12,7 @@ where the ZMP meter takes the robot to keep its last velocity (docs/run-output.m
 that its acceleration there is zero.
 
     python bench/random_reaches.py [--robot talos] [--seed 2] [--tasks 24] [--runs 7]
-                                   [--keep DIR]
+                                   [--keep DIR] [--smooth]
 
 `--keep DIR` writes the task files there (to time one again, e.g. beside another checkout).
 """
@@ -41,6 +42,7 @@ def main() -> None:
     parser.add_argument("--tasks", type=int, default=24)
     parser.add_argument("--runs", type=int, default=7, help="runs of each task, each tick's best")
     parser.add_argument("--keep", type=Path, help="a folder for the task files")
+    parser.add_argument("--smooth", action="store_true", help="jerk limits and the filter too")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     folder = args.keep or Path(tempfile.mkdtemp(prefix="wbqp-reaches-"))
@@ -55,7 +57,7 @@ def main() -> None:
         left, right = scale * rng.uniform(*LEFT), scale * rng.uniform(*RIGHT)
         limited = k % 2 == 1
         path = folder / f"reach_{k}.yaml"
-        path.write_text(reach_task(f"reach_{k}", left, right, limited, args.robot))
+        path.write_text(reach_task(f"reach_{k}", left, right, limited, args.robot, args.smooth))
         try:
             task, robot = load_task(path)
         except TaskFileError:  # out of the arm's reach altogether: drawn again

@@ -123,13 +123,20 @@ def test_best_keeps_each_part_from_the_repeat_where_it_is_fastest() -> None:
 @pytest.mark.parametrize("robot", ["talos", "g1"])
 def test_a_reach_task_is_a_task_file_of_its_robot(robot: str, tmp_path: Path) -> None:
     """bench/random_reaches.py's draws: a task file of the robot asked, both hands to their
-    offsets, the acceleration limits where asked and none otherwise."""
+    offsets, the acceleration limits where asked and none otherwise; with `smooth`, the
+    jerk limits and the dynamics filter too."""
     left, right = np.array([0.2, 0.05, 0.1]), np.array([0.2, -0.05, 0.1])
     for limited in (True, False):
-        text = reach_task("reach", left, right, limited, robot)
-        task, loaded = load_task(write_task(tmp_path, text))
-        assert task.robot == robot and loaded.name == robot
-        targets = {t.limb: t.offset for t in task.phases[0].targets}  # type: ignore[union-attr]
-        assert np.allclose(targets["left_hand"], left) and np.allclose(targets["right_hand"], right)
-        limits = (task.limits.acceleration, task.limits.braking)
-        assert limits == ((20.0, 2.0) if limited else (0.0, 20.0))
+        for smooth in (False, True):
+            text = reach_task("reach", left, right, limited, robot, smooth)
+            task, loaded = load_task(write_task(tmp_path, text))
+            assert task.robot == robot and loaded.name == robot
+            targets = {t.limb: t.offset for t in task.phases[0].targets}  # type: ignore[union-attr]
+            assert np.allclose(targets["left_hand"], left)
+            assert np.allclose(targets["right_hand"], right)
+            limits = (task.limits.acceleration, task.limits.braking, task.limits.jerk)
+            smoothed = limited and smooth
+            assert limits == (
+                (20.0, 2.0, 2000.0 if smoothed else 0.0) if limited else (0.0, 20.0, 0.0)
+            )
+            assert task.controller.dynamics_filter == (1 if smoothed else 0)

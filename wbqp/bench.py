@@ -81,16 +81,26 @@ class RecordingQpSolver(QpSolver):
 
 
 REACH_LIMITS = "limits: {acceleration: 20.0, braking: 2.0}\n"  # `reach_task`'s limited ones
+REACH_SMOOTH = (  # its smooth ones: jerk limits too, and the dynamics filter (docs/qp.md)
+    "limits: {acceleration: 20.0, braking: 2.0, jerk: 2000.0}\ncontroller: {dynamics_filter: 1}\n"
+)
 
 
 def reach_task(
-    name: str, left: np.ndarray, right: np.ndarray, limited: bool, robot: str = "talos"
+    name: str,
+    left: np.ndarray,
+    right: np.ndarray,
+    limited: bool,
+    robot: str = "talos",
+    smooth: bool = False,
 ) -> str:
     """A task file's text: `robot` in double support, both hands to their offsets [m] in
-    2 s, with REACH_LIMITS where `limited` (bench/random_reaches.py's tasks)."""
+    2 s, with REACH_LIMITS where `limited` (REACH_SMOOTH where `smooth` too;
+    bench/random_reaches.py's tasks)."""
     offsets = [", ".join(f"{v:.3f}" for v in o) for o in (left, right)]
+    limits = (REACH_SMOOTH if smooth else REACH_LIMITS) if limited else ""
     return (
-        f"name: {name}\nrobot: {robot}\ndt: 0.005\n{REACH_LIMITS if limited else ''}"
+        f"name: {name}\nrobot: {robot}\ndt: 0.005\n{limits}"
         "phases:\n  - duration: 2.0\n    support: double\n    targets:\n"
         f"      - {{limb: left_hand, offset: [{offsets[0]}]}}\n"
         f"      - {{limb: right_hand, offset: [{offsets[1]}]}}\n"
