@@ -93,9 +93,10 @@ def compiled_tick(
     (status, q_next, the number of joint rates on a bound: `at_bounds`, where the kernel
     solved the QP, else 0) and fills k.v, k.u (u + eps), k.twists, k.w_d, k.bounds (lb; ub),
     k.on_bounds[:that number] (those rates) and, on SOLVED, k.residuals (each task slot's);
-    the controller's state k.u_prev, k.c_prev is updated in place. r.indices holds the base
-    limb and the other support foot (-1: none), k.q_min/k.q_max the full model's. On CASCADE
-    the kinematics are left at q."""
+    the controller's state k.u_prev, k.c_prev is updated in place, and k.rates_before
+    becomes the rates of the tick before (the next tick's jerk limits'). r.indices holds
+    the base limb and the other support foot (-1: none), k.q_min/k.q_max the full model's.
+    On CASCADE the kinematics are left at q."""
     R_o, r_o = k.oR[1], k.op[1]
     base, foot = r.indices[0], r.indices[1]
     k.u[:] = posture_law(
