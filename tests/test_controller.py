@@ -270,26 +270,48 @@ def _min_jerk(t: float, duration: float) -> float:
     return s**3 * (10 - 15 * s + 6 * s * s)
 
 
-@pytest.mark.parametrize("solver", ["qp", "fsem"])
-def test_task_objects_equal_the_task_file(solver: str) -> None:
+LIMITED = "limits: {position: true, velocity: true, acceleration: 2.0, jerk: 20.0, braking: 2.0}"
+
+
+@pytest.mark.parametrize(
+    ("solver", "limited"), [("qp", False), ("fsem", False), ("qp", True)], ids=str
+)
+def test_task_objects_equal_the_task_file(solver: str, limited: bool, tmp_path: Path) -> None:
     """The first phase of tasks/stretch_arms.yaml written with task objects, targets set in
     code tick by tick as the scenario sets them (minimum jerk, secant feedforward): the same
-    configurations to 1e-9."""
-    file_ctl = wbqp.Controller.from_task(TASKS / "stretch_arms.yaml", solver=solver)
+    configurations to 1e-9; also with acceleration and jerk limits and gentle braking, as
+    limit objects and in the task file, to 1e-6 (their windows bind on most ticks, and the
+    jerk-limited rates carry the targets' rounding, code's against the scenario's, on: 1e-12
+    rad at first, 1e-8 by tick 358; a jerk limit of 30 for 20 moves them by 1.2 degrees)."""
+    text = (TASKS / "stretch_arms.yaml").read_text()
+    if limited:
+        text = text.replace("limits: {position: true, velocity: true}", LIMITED)
+    file_ctl = wbqp.Controller.from_task(write_task(tmp_path, text), solver=solver)
     robot, dt = file_ctl.robot, file_ctl.dt
     tasks, left, right = _stack(robot)
-    ctl = wbqp.Controller.from_tasks(robot, tasks, dt=dt, solver=solver)
+    limits: tuple[object, ...] = (wbqp.PositionLimit(), wbqp.VelocityLimit())
+    if limited:
+        limits = (
+            wbqp.PositionLimit(braking=2.0),
+            wbqp.VelocityLimit(),
+            wbqp.AccelerationLimit(2.0),
+            wbqp.JerkLimit(20.0),
+        )
+    ctl = wbqp.Controller.from_tasks(robot, tasks, dt=dt, solver=solver, limits=limits)  # type: ignore[arg-type]
     offset = np.array([0.3, 0.0, 0.1])
     starts = {task: _hand_start(robot, task.limb) for task in (left, right)}
-    q_file, q = file_ctl.q0.copy(), ctl.q0.copy()
+    q_file, q, bound = file_ctl.q0.copy(), ctl.q0.copy(), False
     for k in range(400):  # phase 1: 2 s
         s = _min_jerk(k * dt, 2.0)
         rate = (_min_jerk((k + 1) * dt, 2.0) - s) / dt
         for task, start in starts.items():
             task.set_target(start + s * offset, twist=np.concatenate([rate * offset, np.zeros(3)]))
-        q = ctl.step(q).q_next
+        step = ctl.step(q)
+        q = step.q_next
         q_file = file_ctl.step(q_file).q_next
-        assert np.max(np.abs(q - q_file)) < 1e-9, k
+        assert np.max(np.abs(q - q_file)) < (1e-6 if limited else 1e-9), k
+        bound = bound or bool(step.solution.active)
+    assert bound == limited  # the limits bind, or none does
 
 
 def test_priorities_decide_what_gives_way() -> None:
