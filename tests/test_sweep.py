@@ -237,6 +237,34 @@ def test_the_local_cluster_is_the_default(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
+    "path",
+    sorted((Path(__file__).resolve().parent.parent / "examples").glob("sweep_*.yaml")),
+    ids=lambda p: p.name,
+)
+def test_the_example_sweeps_load_and_every_point_is_a_task_file(path: Path, tmp_path: Path) -> None:
+    """examples/sweep_*.yaml: each loads (each grid value checked against the schema), and
+    each of its grid points is a task file of its own that loads, but for the gains map's
+    unstable corner (k_p >= k_c), which the sweep reports as bad_input rows."""
+    from wbqp.errors import TaskFileError
+    from wbqp.taskfile import load_task
+
+    loaded = load_sweep(path)
+    texts = [loaded.task_text(point) for point in loaded.points()]
+    refused = 0
+    for i, text in enumerate(texts):
+        try:
+            task, _ = load_task(write_task(tmp_path, text, f"point_{i}.yaml"))
+        except TaskFileError as exc:  # a bad_input row: the gains map's unstable corner
+            assert "unstable" in str(exc), exc
+            refused += 1
+            continue
+        assert task.name == yaml.safe_load(text)["name"]
+    assert refused < len(texts) / 2
+    tasked = [k for k in loaded.keys if not k.startswith("options.")]
+    assert len(set(texts)) == (len(texts) if tasked else 1)  # each point its own task file
+
+
+@pytest.mark.parametrize(
     "grid, words",
     [
         ({"controller.kpp": [1.0]}, ["grid.controller.kpp", "kpp"]),
