@@ -356,10 +356,10 @@ class Controller:
             self.reset()
             return
         motion = np.array(qs)
-        starts = scenario.phase_starts
+        starts, phases = scenario.phase_starts, list(scenario.heights)
+        deltas = self.meter.departure(motion, np.array([scenario.heights[i] for i in phases]))
         departures = {
-            i: self.meter.departure(motion, c_z)[starts[i] : starts[i + 1] + 1]
-            for i, c_z in scenario.heights.items()
+            i: delta[starts[i] : starts[i + 1] + 1] for i, delta in zip(phases, deltas, strict=True)
         }
         robot = self.robot
         self._source = lambda: Scenario(task, robot, departures)

@@ -93,8 +93,8 @@ def compiled_tick(
     (status, q_next, the number of joint rates on a bound: `at_bounds`, where the kernel
     solved the QP, else 0) and fills k.v, k.u (u + eps), k.twists, k.w_d, k.bounds (lb; ub),
     k.on_bounds[:that number] (those rates) and, on SOLVED, k.residuals (each task slot's);
-    the controller's state k.u_prev, k.c_prev is updated in place, and k.rates_before
-    becomes the rates of the tick before (the next tick's jerk limits'). r.indices holds
+    the controller's state k.u_prev, k.c_prev is updated in place, and with jerk limits
+    k.rates_before becomes the rates of the tick before (the next tick's). r.indices holds
     the base limb and the other support foot (-1: none), k.q_min/k.q_max the full model's.
     On CASCADE the kinematics are left at q."""
     R_o, r_o = k.oR[1], k.op[1]
@@ -146,7 +146,8 @@ def compiled_tick(
             k.rates_before,
             k.jerk,
         )
-        k.rates_before[:] = k.v[6:]
+        if k.jerk > 0:
+            k.rates_before[:] = k.v[6:]
         if not k.shortcut and not k.active_set:
             return CASCADE, q, 0
         x_posture = k.posture_gain * (k.q_nominal - q[7:])

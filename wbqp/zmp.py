@@ -46,14 +46,16 @@ class ZmpMeter:
         velocity after the last."""
         return self._along(qs)[0]
 
-    def departure(self, qs: FloatArray, c_z: float) -> FloatArray:
+    def departure(self, qs: FloatArray, c_z: float | FloatArray) -> FloatArray:
         """delta (T, 2) [m]: the multibody ZMP of a configuration sequence (`trajectory`) less
         the linear inverted pendulum's, c - c'' c_z / g, at CoM height c_z [m]
-        (wbqp.planning.dynamics_filter)."""
+        (wbqp.planning.dynamics_filter); for heights c_z (H,), one delta each (H, T, 2),
+        from one pass of the meter."""
         p, c_ddot = self._along(qs)
         data = self.model.createData()
         c = np.array([pin.centerOfMass(self.model, data, q)[:2] for q in qs])
-        return np.asarray(p - (c - c_ddot[:, :2] * c_z / GRAVITY))
+        heights = np.asarray(c_z, dtype=float)[..., None, None]
+        return np.asarray(p - (c - c_ddot[:, :2] * heights / GRAVITY))
 
     def _along(self, qs: FloatArray) -> tuple[FloatArray, FloatArray]:
         """ZMP (T, 2) and CoM acceleration (T, 3) along qs (`trajectory`'s padding)."""
