@@ -1,4 +1,4 @@
-"""The kernel table of docs/performance.md: `bounded_hierarchy` alone on the ticks of
+"""The kernel tables of docs/performance-log.md: `bounded_hierarchy` alone on the ticks of
 tasks/hands_out_of_reach.yaml and tasks/deep_squat.yaml (and the hands task with
 limits.acceleration 20, limits.braking 2): the compiled tick's calls (`wbqp.bench.bound_ticks`),
 each from its own warm start, in their order; the best of seven passes per call, in us.

@@ -51,7 +51,7 @@ is. Without bounds that is the nullspace projections' damping of the level's ste
 (`wbqp.solvers.hierarchy.damped_hierarchy`): x_{k-1} there is orthogonal to what the
 levels above leave free, so ||x||^2 = ||x_{k-1}||^2 + ||x - x_{k-1}||^2 on it. (Towards
 the levels above's least-norm optimum instead, the same without bounds, takes that optimum
-as a stage of its own, a QP: docs/performance.md, "Damped towards zero".) A damped level's
+as a stage of its own, a QP: docs/performance-log.md, "Damped towards zero".) A damped level's
 optimum is unique (its objective is strictly convex), as is the posture level's, so the
 result does not depend on where the search starts, and a warm start changes only how many
 steps it takes. The warm start is the previous tick's trail, W
