@@ -394,6 +394,12 @@ def sim_command(
             for label, keys, fmt, *scale in SIM_ROWS:
                 table.add_row(label, _cell(s, keys, fmt, *scale))
             out.print(table)
+            if s["gravity_over_effort"]:
+                joints = ", ".join(
+                    f"{escape(name)} from {info['from_s']:.2f} s (up to {info['ratio_max']:.2f} x)"
+                    for name, info in s["gravity_over_effort"].items()
+                )
+                out.print(f"[yellow]over effort[/] (gravity at the servos' targets): {joints}")
     if rec.fell:
         raise RunStoppedError(
             f"the robot fell at t = {rec.fall_time_s:.3f} s ({rec.fall_cause}); its files hold "
