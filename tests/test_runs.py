@@ -11,6 +11,7 @@ import pinocchio as pin
 import pytest
 
 from wbqp.cli import main
+from wbqp.record import gravity_loads
 from wbqp.robot import load_robot
 
 from .conftest import TASKS, write_task
@@ -205,3 +206,63 @@ def test_unshipped_variants_with_fsem(tmp_path: Path, text: str) -> None:
     if phase == 1:
         R_start, R_end = R_end, pin.XYZQUATToSE3(arrays["q"][ends[2]][:7]).rotation
     assert np.allclose(pin.log3(R_end @ R_start.T), wanted, atol=1e-3)
+
+
+def test_gravity_loads_hold_what_lies_beyond_each_joint() -> None:
+    """`gravity_loads`: at a random Talos configuration (base tilted), each joint off the legs
+    bears |a . sum_b (c_b - p) x m_b g| over its effort, the bodies b beyond it (their CoM c_b
+    and mass m_b, the joint's axis a and position p from pinocchio's placements, not its
+    dynamics); a leg's joints, which carry the soles, are NaN."""
+    robot = load_robot("talos")
+    model, data = robot.full_model, robot.full_model.createData()
+    rng = np.random.default_rng(5)
+    q = pin.randomConfiguration(model)
+    q[:7] = [
+        0.1,
+        -0.2,
+        1.0,
+        *(pin.Quaternion(pin.rpy.rpyToMatrix(*rng.uniform(-0.3, 0.3, 3))).coeffs()),
+    ]
+    loads = gravity_loads(robot, q[None])[0]
+    pin.forwardKinematics(model, data, q)
+    pin.computeJointJacobians(model, data, q)
+    gravity = np.array([0.0, 0.0, -9.81])
+    checked = 0
+    for j in range(2, model.njoints):
+        name, column = model.names[j], model.joints[j].idx_v
+        if name.startswith("leg_"):
+            assert np.isnan(loads[j - 2]), name
+            continue
+        axis = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)[3:, column]
+        p = data.oMi[j].translation
+        moment = sum(
+            np.cross(data.oMi[b].act(model.inertias[b].lever) - p, model.inertias[b].mass * gravity)
+            for b in model.subtrees[j]
+        )
+        expected = abs(axis @ moment) / model.effortLimit[column]
+        np.testing.assert_allclose(loads[j - 2], expected, rtol=1e-9, atol=1e-12)
+        checked += 1
+    assert checked >= 20
+
+
+def test_a_run_says_which_joints_it_asks_more_than_their_effort_of(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`wbqp run tasks/hands_out_of_reach.yaml`: the outstretched arms' gravity passes the
+    shoulders' effort (arm_left_2 and arm_right_2) from 1.1-1.2 s, up to 1.1-1.3 times,
+    and no other joint's; the JSON and the line under the table say so, and
+    `max_gravity_load` is the largest of them. The stretched arms stay under every effort
+    (`max_gravity_load` under 1, nothing reported)."""
+    summary = tmp_path / "run.json"
+    assert main(["run", str(TASKS / "hands_out_of_reach.yaml"), "--json", str(summary)]) == 0
+    s = json.loads(summary.read_text())
+    over = s["gravity_over_effort"]
+    assert set(over) == {"arm_left_2_joint", "arm_right_2_joint"}
+    for info in over.values():
+        assert 1.1 < info["from_s"] < 1.2 and 1.1 < info["ratio_max"] < 1.3
+    assert s["max_gravity_load"] == max(info["ratio_max"] for info in over.values())
+    lines = [row for row in capsys.readouterr().out.splitlines() if "over effort" in row]
+    assert len(lines) == 1 and "arm_left_2_joint from 1.1" in lines[0]
+    assert main(["run", str(TASKS / "stretch_arms.yaml"), "--json", str(summary)]) == 0
+    s = json.loads(summary.read_text())
+    assert s["gravity_over_effort"] == {} and 0.5 < s["max_gravity_load"] < 1.0

@@ -20,7 +20,7 @@ from wbqp.sim import DEFAULT_TIMESTEP_S
 from wbqp.sim.loop import Push, simulate
 from wbqp.sim.model import PhysicsModel
 from wbqp.sim.physics import Simulation
-from wbqp.sim.record import SimMeasures, gravity_loads, sim_summary
+from wbqp.sim.record import SimMeasures, sim_summary
 from wbqp.taskfile import load_task
 from wbqp.types import FEET
 
@@ -167,43 +167,6 @@ def test_a_reach_stands_in_closed_loop(tmp_path: Path, robot_name: str, cop_rms_
     assert not s["fell"] and s["closed_loop"]
     assert s["cop_ref_error_rms_m"] < cop_rms_m and s["min_cop_margin_m"] > 0.02
     assert s["foot_slip_max_m"] < 5e-4 and s["torque_saturation_ratio"] < 0.01
-
-
-def test_gravity_loads_hold_what_lies_beyond_each_joint() -> None:
-    """`gravity_loads`: at a random Talos configuration (base tilted), each joint off the legs
-    bears |a . sum_b (c_b - p) x m_b g| over its effort, the bodies b beyond it (their CoM c_b
-    and mass m_b, the joint's axis a and position p from pinocchio's placements, not its
-    dynamics); a leg's joints, which carry the soles, are NaN."""
-    robot = load_robot("talos")
-    model, data = robot.full_model, robot.full_model.createData()
-    rng = np.random.default_rng(5)
-    q = pin.randomConfiguration(model)
-    q[:7] = [
-        0.1,
-        -0.2,
-        1.0,
-        *(pin.Quaternion(pin.rpy.rpyToMatrix(*rng.uniform(-0.3, 0.3, 3))).coeffs()),
-    ]
-    loads = gravity_loads(robot, q[None])[0]
-    pin.forwardKinematics(model, data, q)
-    pin.computeJointJacobians(model, data, q)
-    gravity = np.array([0.0, 0.0, -9.81])
-    checked = 0
-    for j in range(2, model.njoints):
-        name, column = model.names[j], model.joints[j].idx_v
-        if name.startswith("leg_"):
-            assert np.isnan(loads[j - 2]), name
-            continue
-        axis = pin.getJointJacobian(model, data, j, pin.LOCAL_WORLD_ALIGNED)[3:, column]
-        p = data.oMi[j].translation
-        moment = sum(
-            np.cross(data.oMi[b].act(model.inertias[b].lever) - p, model.inertias[b].mass * gravity)
-            for b in model.subtrees[j]
-        )
-        expected = abs(axis @ moment) / model.effortLimit[column]
-        np.testing.assert_allclose(loads[j - 2], expected, rtol=1e-9, atol=1e-12)
-        checked += 1
-    assert checked >= 20
 
 
 def test_the_joints_over_their_effort_are_those_that_sink(

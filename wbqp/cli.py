@@ -167,8 +167,20 @@ def summary_table(summaries: dict[str, dict[str, Any]], title: str) -> Table:
     return table
 
 
+def report_over_effort(s: dict[str, Any], what: str) -> None:
+    """Say which joints' gravity load passed their effort (`gravity_over_effort`), at
+    `what` (the planned motion, the servos' targets)."""
+    if s["gravity_over_effort"]:
+        joints = ", ".join(
+            f"{escape(name)} from {info['from_s']:.2f} s (up to {info['ratio_max']:.2f} x)"
+            for name, info in s["gravity_over_effort"].items()
+        )
+        out.print(f"[yellow]over effort[/] ({s['solver']}, gravity at {what}): {joints}")
+
+
 def report_unmet(s: dict[str, Any]) -> None:
-    """Say which tasks were not met, by how much, and which limits were active."""
+    """Say which tasks were not met, by how much, which limits were active, and which
+    joints the motion asks more than their effort of, against gravity alone."""
     for name, info in s["unmet_tasks"].items():
         out.print(
             f"[yellow]not met[/] ({s['solver']}): {escape(name)}, largest velocity residual "
@@ -182,6 +194,7 @@ def report_unmet(s: dict[str, Any]) -> None:
     if s["active_limits"]:
         joints = ", ".join(f"{j} ({n} ticks)" for j, n in s["active_limits"].items())
         out.print(f"[yellow]limits reached[/] ({s['solver']}): {joints}")
+    report_over_effort(s, "the planned motion")
 
 
 def viewer_options(command: Any) -> Any:
@@ -394,12 +407,7 @@ def sim_command(
             for label, keys, fmt, *scale in SIM_ROWS:
                 table.add_row(label, _cell(s, keys, fmt, *scale))
             out.print(table)
-            if s["gravity_over_effort"]:
-                joints = ", ".join(
-                    f"{escape(name)} from {info['from_s']:.2f} s (up to {info['ratio_max']:.2f} x)"
-                    for name, info in s["gravity_over_effort"].items()
-                )
-                out.print(f"[yellow]over effort[/] (gravity at the servos' targets): {joints}")
+            report_over_effort(s, "the servos' targets")
     if rec.fell:
         raise RunStoppedError(
             f"the robot fell at t = {rec.fall_time_s:.3f} s ({rec.fall_cause}); its files hold "

@@ -96,6 +96,41 @@ class RunRecord:
     ticks_done: int = 0
 
 
+def gravity_loads(robot: Robot, q_full: FloatArray) -> FloatArray:
+    """(T, joints): each URDF joint's static gravity torque at the configurations q_full
+    (T, nq_full) over its URDF effort limit, for the joints whose subtree holds no foot:
+    the torque that holds what lies beyond the joint still (pinocchio's generalised
+    gravity). NaN for the others (a leg's torque depends on how the soles share the
+    weight) and for joints without an effort limit. Joints as `Robot.full_joint_names`."""
+    model = robot.full_model
+    data = model.createData()
+    feet = {model.frames[model.getFrameId(robot.limbs[f].end_frame)].parentJoint for f in FEET}
+    joints = range(2, model.njoints)  # the URDF's joints, one DoF each, after the free-flyer
+    columns = np.array([model.joints[j].idx_v for j in joints])
+    effort = np.array(model.effortLimit, dtype=float)[columns]
+    free = np.array([not feet & set(model.subtrees[j]) for j in joints]) & (effort > 0)
+    loads = np.full((len(q_full), len(columns)), np.nan)
+    for k, q in enumerate(q_full):
+        tau = pin.computeGeneralizedGravity(model, data, q)[columns]
+        loads[k, free] = np.abs(tau[free]) / effort[free]
+    return loads
+
+
+def over_effort(
+    robot: Robot, t: FloatArray, loads: FloatArray, counted: np.ndarray
+) -> dict[str, dict[str, float]]:
+    """The joints whose `gravity_loads` pass 1 on the samples `counted` (T,) bool: joint
+    name -> the first such time [s] (of t) and the largest load there."""
+    kept = np.where(counted[:, None], np.nan_to_num(loads), 0.0)
+    return {
+        robot.full_joint_names[j]: {
+            "from_s": float(t[np.argmax(kept[:, j] > 1.0)]),
+            "ratio_max": float(kept[:, j].max()),
+        }
+        for j in np.flatnonzero(kept.max(axis=0) > 1.0)
+    }
+
+
 class Measures:
     """Per-tick quantities recomputed from the configurations of a `RunRecord`."""
 
@@ -123,6 +158,7 @@ class Measures:
             ]
             self.margin[k] = signed_margin(self.zmp[k], support_polygon(np.vstack(corners)))
         self.q_full = robot.to_full(rec.q)
+        self.gravity_load = gravity_loads(robot, self.q_full)  # (T, joints)
         # ISS (Theorem 1): errors (28)-(29) per horizontal axis and the Lyapunov function (37)
         gains = rec.scenario.task.controller
         self.omega_n = omega_n(float(rec.com_ref[0, 2]))
@@ -200,6 +236,10 @@ def summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
         **iss_summary(rec, m),
         "cascade_ticks": rec.cascade_ticks,
         "first_failure": rec.failure,
+        "max_gravity_load": float(np.nanmax(m.gravity_load, initial=0.0)),
+        "gravity_over_effort": over_effort(
+            robot, np.arange(len(rec.q)) * dt, m.gravity_load, np.ones(len(rec.q), dtype=bool)
+        ),
     }
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.outputs import write_arrays
-from wbqp.record import RunRecord, footprint_corners, robot_arrays
+from wbqp.record import RunRecord, footprint_corners, gravity_loads, over_effort, robot_arrays
 from wbqp.robot import Robot
 from wbqp.taskfile import TaskFile
 from wbqp.types import FEET, FloatArray
@@ -146,26 +146,6 @@ class SimRecord:
         self.zmp_ref[last] = self.kinematic.zmp_ref[min(last, len(self.kinematic.zmp_ref) - 1)]
 
 
-def gravity_loads(robot: Robot, q_full: FloatArray) -> FloatArray:
-    """(T, joints): each URDF joint's static gravity torque at the configurations q_full
-    (T, nq_full) over its URDF effort limit, for the joints whose subtree holds no foot:
-    the torque that holds what lies beyond the joint still (pinocchio's generalised
-    gravity). NaN for the others (a leg's torque depends on how the soles share the
-    weight) and for joints without an effort limit."""
-    model = robot.full_model
-    data = model.createData()
-    feet = {model.frames[model.getFrameId(robot.limbs[f].end_frame)].parentJoint for f in FEET}
-    joints = range(2, model.njoints)  # the URDF's joints, one DoF each, after the free-flyer
-    columns = np.array([model.joints[j].idx_v for j in joints])
-    effort = np.array(model.effortLimit, dtype=float)[columns]
-    free = np.array([not feet & set(model.subtrees[j]) for j in joints]) & (effort > 0)
-    loads = np.full((len(q_full), len(columns)), np.nan)
-    for k, q in enumerate(q_full):
-        tau = pin.computeGeneralizedGravity(model, data, q)[columns]
-        loads[k, free] = np.abs(tau[free]) / effort[free]
-    return loads
-
-
 class SimMeasures:
     """What the summary and the plots derive from the record: each sole's placement and
     load, the support polygon of the loaded soles and the CoP's margin in it, and the
@@ -197,19 +177,6 @@ class SimMeasures:
         self.standing = np.ones(T, dtype=bool)
         if rec.fall_time_s is not None:
             self.standing = rec.t < rec.fall_time_s
-
-    def over_effort(self, rec: SimRecord) -> dict[str, dict[str, float]]:
-        """The joints whose gravity load at the servos' targets passes 1 while the robot
-        stands: joint name -> the first such time [s] and the largest load."""
-        names = list(rec.robot.full_model.names)[2:]  # the joints of `gravity_loads`
-        loads = np.where(self.standing[:, None], np.nan_to_num(self.gravity_load), 0.0)
-        return {
-            str(names[j]): {
-                "from_s": float(rec.t[np.argmax(loads[:, j] > 1.0)]),
-                "ratio_max": float(loads[:, j].max()),
-            }
-            for j in np.flatnonzero(loads.max(axis=0) > 1.0)
-        }
 
     def foot_slip(self) -> float:
         """The largest horizontal move [m] of a sole while it stays loaded."""
@@ -263,7 +230,7 @@ def sim_summary(rec: SimRecord, m: SimMeasures) -> dict[str, Any]:
         "fall_cause": rec.fall_cause,
         "controller_us_median": float(np.median(controller_us)) if len(rec.t) > 1 else 0.0,
         "physics_us_median": float(np.median(physics_us)) if len(rec.t) > 1 else 0.0,
-        "gravity_over_effort": m.over_effort(rec),
+        "gravity_over_effort": over_effort(rec.robot, rec.t, m.gravity_load, standing),
     }
 
 
