@@ -180,8 +180,10 @@ def test_the_joints_over_their_effort_are_those_that_sink(
     out, summary = tmp_path / "sim.npz", tmp_path / "sim.json"
     args = ["sim", str(TASKS / "hands_out_of_reach.yaml"), "--out", str(out), "--json"]
     assert main([*args, str(summary)]) == 0
-    over = json.loads(summary.read_text())["gravity_over_effort"]
+    s = json.loads(summary.read_text())
+    over = s["gravity_over_effort"]
     assert set(over) == {"arm_left_2_joint", "arm_right_2_joint"}
+    assert s["max_gravity_load"] == max(info["ratio_max"] for info in over.values())
     first = min(info["from_s"] for info in over.values())
     assert 1.0 < first < 1.3
     assert all(1.1 < info["ratio_max"] < 1.4 for info in over.values())
@@ -194,7 +196,8 @@ def test_the_joints_over_their_effort_are_those_that_sink(
     assert {names[j] for j in np.flatnonzero(lag.max(axis=0) > 5.0)} == set(over)
     task, robot = load_task(TASKS / "stretch_arms.yaml")
     rec = simulate(task, robot, "qp")
-    assert sim_summary(rec, SimMeasures(rec))["gravity_over_effort"] == {}
+    s = sim_summary(rec, SimMeasures(rec))
+    assert s["gravity_over_effort"] == {} and s["max_gravity_load"] < 1.0
 
 
 SHORT_WALK = """\

@@ -116,18 +116,25 @@ def gravity_loads(robot: Robot, q_full: FloatArray) -> FloatArray:
     return loads
 
 
-def over_effort(
-    robot: Robot, t: FloatArray, loads: FloatArray, counted: np.ndarray
-) -> dict[str, dict[str, float]]:
-    """The joints whose `gravity_loads` pass 1 on the samples `counted` (T,) bool: joint
-    name -> the first such time [s] (of t) and the largest load there."""
-    kept = np.where(counted[:, None], np.nan_to_num(loads), 0.0)
+def gravity_figures(
+    robot: Robot, t: FloatArray, loads: FloatArray, counted: np.ndarray | None = None
+) -> dict[str, Any]:
+    """The summaries' figures of `gravity_loads` (T, joints) at times t [s], on the samples
+    `counted` (T,) bool (all where None): `max_gravity_load`, the largest load, and
+    `gravity_over_effort`, joint name -> {`from_s`, the first time its load passes 1, and
+    `ratio_max`, its largest} for the joints whose load passes 1."""
+    kept = np.nan_to_num(loads)
+    if counted is not None:
+        kept = np.where(counted[:, None], kept, 0.0)
     return {
-        robot.full_joint_names[j]: {
-            "from_s": float(t[np.argmax(kept[:, j] > 1.0)]),
-            "ratio_max": float(kept[:, j].max()),
-        }
-        for j in np.flatnonzero(kept.max(axis=0) > 1.0)
+        "max_gravity_load": float(kept.max(initial=0.0)),
+        "gravity_over_effort": {
+            robot.full_joint_names[j]: {
+                "from_s": float(t[np.argmax(kept[:, j] > 1.0)]),
+                "ratio_max": float(kept[:, j].max()),
+            }
+            for j in np.flatnonzero(kept.max(axis=0, initial=0.0) > 1.0)
+        },
     }
 
 
@@ -236,10 +243,7 @@ def summary(rec: RunRecord, m: Measures) -> dict[str, Any]:
         **iss_summary(rec, m),
         "cascade_ticks": rec.cascade_ticks,
         "first_failure": rec.failure,
-        "max_gravity_load": float(np.nanmax(m.gravity_load, initial=0.0)),
-        "gravity_over_effort": over_effort(
-            robot, np.arange(len(rec.q)) * dt, m.gravity_load, np.ones(len(rec.q), dtype=bool)
-        ),
+        **gravity_figures(robot, np.arange(len(rec.q)) * dt, m.gravity_load),
     }
 
 

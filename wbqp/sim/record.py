@@ -19,7 +19,13 @@ import numpy as np
 import pinocchio as pin
 
 from wbqp.outputs import write_arrays
-from wbqp.record import RunRecord, footprint_corners, gravity_loads, over_effort, robot_arrays
+from wbqp.record import (
+    RunRecord,
+    footprint_corners,
+    gravity_figures,
+    gravity_loads,
+    robot_arrays,
+)
 from wbqp.robot import Robot
 from wbqp.taskfile import TaskFile
 from wbqp.types import FEET, FloatArray
@@ -230,7 +236,7 @@ def sim_summary(rec: SimRecord, m: SimMeasures) -> dict[str, Any]:
         "fall_cause": rec.fall_cause,
         "controller_us_median": float(np.median(controller_us)) if len(rec.t) > 1 else 0.0,
         "physics_us_median": float(np.median(physics_us)) if len(rec.t) > 1 else 0.0,
-        "gravity_over_effort": over_effort(rec.robot, rec.t, m.gravity_load, standing),
+        **gravity_figures(rec.robot, rec.t, m.gravity_load, standing),
     }
 
 
