@@ -251,8 +251,8 @@ def test_a_run_says_which_joints_it_asks_more_than_their_effort_of(
     """`wbqp run tasks/hands_out_of_reach.yaml`: the outstretched arms' gravity passes the
     shoulders' effort (arm_left_2 and arm_right_2) from 1.1-1.2 s, up to 1.1-1.3 times,
     and no other joint's; the JSON and the line under the table say so, and
-    `max_gravity_load` is the largest of them. The stretched arms stay under every effort
-    (`max_gravity_load` under 1, nothing reported)."""
+    `max_gravity_load`, in the table too, is the largest of them. The stretched arms stay
+    under every effort (`max_gravity_load` under 1, nothing reported)."""
     summary = tmp_path / "run.json"
     assert main(["run", str(TASKS / "hands_out_of_reach.yaml"), "--json", str(summary)]) == 0
     s = json.loads(summary.read_text())
@@ -261,8 +261,11 @@ def test_a_run_says_which_joints_it_asks_more_than_their_effort_of(
     for info in over.values():
         assert 1.1 < info["from_s"] < 1.2 and 1.1 < info["ratio_max"] < 1.3
     assert s["max_gravity_load"] == max(info["ratio_max"] for info in over.values())
-    lines = [row for row in capsys.readouterr().out.splitlines() if "over effort" in row]
+    printed = capsys.readouterr().out.splitlines()
+    lines = [row for row in printed if "over effort" in row]
     assert len(lines) == 1 and "arm_left_2_joint from 1.1" in lines[0]
+    rows = [row for row in printed if "max gravity load / effort" in row]
+    assert len(rows) == 1 and f"{s['max_gravity_load']:.2f}" in rows[0]
     assert main(["run", str(TASKS / "stretch_arms.yaml"), "--json", str(summary)]) == 0
     s = json.loads(summary.read_text())
     assert s["gravity_over_effort"] == {} and 0.5 < s["max_gravity_load"] < 1.0

@@ -145,6 +145,7 @@ SUMMARY_ROWS = (
     ("max joint limit violation \\[rad]", "max_joint_limit_violation_rad", "{:.2e}"),
     ("max velocity ratio", "max_velocity_ratio", "{:.3f}"),
     ("min ZMP margin \\[mm]", "min_zmp_margin_m", "{:.1f}", 1e3),
+    ("max gravity load / effort", "max_gravity_load", "{:.2f}"),
     ("failures", "failures", "{:d}"),
 )
 
