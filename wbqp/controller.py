@@ -356,10 +356,11 @@ class Controller:
             self.reset()
             return
         motion = np.array(qs)
-        starts, phases = scenario.phase_starts, list(scenario.heights)
-        deltas = self.meter.departure(motion, np.array([scenario.heights[i] for i in phases]))
+        starts, heights = scenario.phase_starts, scenario.heights
+        deltas = self.meter.departure(motion, np.array(list(heights.values())))
         departures = {
-            i: delta[starts[i] : starts[i + 1] + 1] for i, delta in zip(phases, deltas, strict=True)
+            i: delta[starts[i] : starts[i + 1] + 1]
+            for i, delta in zip(heights, deltas, strict=True)
         }
         robot = self.robot
         self._source = lambda: Scenario(task, robot, departures)
