@@ -264,6 +264,7 @@ def test_a_run_says_which_joints_it_asks_more_than_their_effort_of(
     printed = capsys.readouterr().out.splitlines()
     lines = [row for row in printed if "over effort" in row]
     assert len(lines) == 1 and "arm_left_2_joint from 1.1" in lines[0]
+    assert "arm_right_2_joint from 1.1" in lines[0]  # one line, not wrapped at 80 columns
     rows = [row for row in printed if "max gravity load / effort" in row]
     assert len(rows) == 1 and f"{s['max_gravity_load']:.2f}" in rows[0]
     assert main(["run", str(TASKS / "stretch_arms.yaml"), "--json", str(summary)]) == 0

@@ -189,6 +189,7 @@ def test_the_joints_over_their_effort_are_those_that_sink(
     assert all(1.1 < info["ratio_max"] < 1.4 for info in over.values())
     line = [row for row in capsys.readouterr().out.splitlines() if "over effort" in row]
     assert len(line) == 1 and "arm_left_2_joint from 1.1" in line[0]
+    assert "arm_right_2_joint from 1." in line[0]  # one line, not wrapped at 80 columns
     with np.load(out) as data:
         t, names = data["t"], list(data["joint_names"])
         lag = np.degrees(np.abs(data["q_des"][:-1, 7:] - data["q"][1:, 7:]))  # row k: tick k's

@@ -34,7 +34,7 @@ from wbqp.run import run_task
 from wbqp.signals import Interrupted, install, interrupted_in, restore
 from wbqp.sim import DEFAULT_TIMESTEP_S
 
-out = Console()
+out = Console(soft_wrap=True)  # a message is one line, whatever the width (tables lay out)
 
 
 class RunStoppedError(WbqpError):
@@ -239,7 +239,7 @@ def show(
         out.print(f"recording: {escape(str(html_path))}")
     if viz or viz_url:
         vis = open_viewer(viz_url)
-        out.print(f"meshcat: {escape(vis.url())}", soft_wrap=True)
+        out.print(f"meshcat: {escape(vis.url())}")
         play(track, vis, speed)
         if hold:
             out.print("holding the viewer open; Ctrl-C ends")
