@@ -114,8 +114,10 @@ def main() -> None:
     print(f"calls {slowest} of {len(calls)}, {args.seconds} s")
     for symbol, share in sorted(shares.items(), key=lambda item: -item[1])[:30]:
         print(f"{share:6.2f}%  {symbol}")
-    shutil.rmtree(CACHE, ignore_errors=True)
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    finally:  # (also where the run fails or is interrupted: tens of MB each)
+        shutil.rmtree(CACHE, ignore_errors=True)

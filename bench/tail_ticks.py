@@ -2,7 +2,10 @@
 runs (`wbqp.bench.run_timed`, after one to compile and warm up); for the `--top` slowest
 after the warm-up, the active set's call on that tick (`wbqp.bench.recorded_calls`, from its
 warm start, as bench/active_set_kernel.py runs them):
-- the kernel alone, the best of its passes over the calls in order;
+- the compiled tick in place (`wbqp.tick.compiled_tick`, the call timed in the same runs):
+  the step less the Python around the kernel;
+- the kernel alone, the best of its passes over the calls in order (hot), and part 2
+  alone on the same call (`level_by_level=True`, the best of `--runs` calls in a row);
 - whether the tick before was damped, and this one;
 - the rates held at the end;
 - the factorisations it makes (`lq_by_levels`), its jumps (`_jump`) and its directions
@@ -24,6 +27,7 @@ import pickle
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -32,6 +36,7 @@ import numpy as np
 from active_set_kernel import in_order, kernel_us
 
 import wbqp.solvers.active_set as active_set
+import wbqp.tick
 from wbqp.bench import WARMUP, recorded_calls, run_timed
 from wbqp.taskfile import load_task
 
@@ -78,6 +83,48 @@ def counted(calls: list[tuple[Any, np.ndarray, bool]]) -> np.ndarray:
     return np.array(json.loads(out), dtype=int).reshape(-1, len(COUNTED))
 
 
+def compiled_in_place(task: Any, robot: Any, runs: int) -> tuple[list[Any], np.ndarray]:
+    """`runs` timed QP runs, and each tick's best time of `wbqp.tick.compiled_tick` over
+    them [us], indexed as `RunRecord.tick_time` (the calls before a run's loop, as its
+    Controller is made, left out)."""
+    kernel = wbqp.tick.compiled_tick
+    seconds: list[float] = []
+
+    def timed(*args: Any) -> Any:
+        start = time.perf_counter()
+        result = kernel(*args)
+        seconds.append(time.perf_counter() - start)
+        return result
+
+    wbqp.tick.compiled_tick = timed  # type: ignore[assignment]  # (looked up at each call)
+    try:
+        records, best = [], None
+        for _ in range(runs):
+            seconds.clear()
+            record = run_timed(task, robot, "qp")
+            loop = np.array([0.0, *seconds[len(seconds) - len(record.tick_time) + 1 :]])
+            best = loop if best is None else np.minimum(best, loop)
+            records.append(record)
+    finally:
+        wbqp.tick.compiled_tick = kernel
+    assert best is not None
+    return records, best * 1e6
+
+
+def part2_us(calls: list[tuple[Any, np.ndarray]], was: np.ndarray, runs: int) -> np.ndarray:
+    """Each call's best time [us] with `level_by_level=True` (part 2 alone), over `runs`
+    calls in a row, after one to compile."""
+    solve: Any = active_set.bounded_hierarchy
+    us = np.full(len(calls), np.inf)
+    for i, (problem, warm) in enumerate(calls):
+        solve(*problem, warm, True, bool(was[i]))
+        for _ in range(runs):
+            start = time.perf_counter()
+            solve(*problem, warm, True, bool(was[i]))
+            us[i] = min(us[i], (time.perf_counter() - start) * 1e6)
+    return us
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--task", type=Path, default=ROOT / "tasks" / "hands_out_of_reach.yaml")
@@ -90,7 +137,7 @@ def main() -> None:
         return
     task, robot = load_task(args.task)
     run_timed(task, robot, "qp")
-    runs = [run_timed(task, robot, "qp") for _ in range(args.runs)]
+    runs, compiled = compiled_in_place(task, robot, args.runs)
     if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in runs):
         raise SystemExit(f"{args.task}: the runs held different bounds (not the same ticks)")
     in_place = np.min([r.tick_time for r in runs], axis=0) * 1e6
@@ -101,6 +148,7 @@ def main() -> None:
     was = np.array([after for _, after, _ in solved])  # the tick before damped
     damped = np.array([result[3] for _, _, result in solved])
     held = np.array([np.count_nonzero(result[1][-1]) for _, _, result in solved])
+    part2 = part2_us(calls, was, args.runs)
     counts = counted([(p, w, bool(was[i])) for i, (p, w) in enumerate(calls)])
     call_at = {tick: i for i, tick in enumerate(ticks)}
 
@@ -108,16 +156,30 @@ def main() -> None:
     median, p99 = np.median(after), np.percentile(after, 99)
     print(f"{args.task}: {len(after)} ticks after the warm-up, each tick's best of {args.runs}")
     print(f"median {median:.1f} us, p99 {p99:.1f} us ({p99 / median:.2f} x median)")
-    head = "| tick | in place [us] | kernel alone [us] | before / now damped | held |"
+    searched = [k for k in range(1 + WARMUP, len(in_place)) if k in call_at]
+    search = np.array([alone[call_at[k]] for k in searched])
+    print(
+        "medians over the ticks with a search: the compiled tick "
+        f"{np.median(compiled[searched]):.1f} us in place, the search alone "
+        f"{np.median(search):.1f} us hot, the rest "
+        f"{np.median(compiled[searched] - search):.1f}; part 2 alone "
+        f"{np.median([part2[call_at[k]] for k in searched]):.1f}"
+    )
+    head = (
+        "| tick | in place [us] | compiled tick in place [us] | kernel alone [us] | "
+        "part 2 alone [us] | before / now damped | held |"
+    )
     print(head + " " + " | ".join(COUNTED) + " |")
     for k in (np.argsort(after)[::-1][: args.top] + 1 + WARMUP).tolist():
         i = call_at.get(k)
         if i is None:
-            print(f"| {k} | {in_place[k]:.1f} | (no search: the projection) | | |")
+            print(f"| {k} | {in_place[k]:.1f} | {compiled[k]:.1f} | (no search: the projection) |")
             continue
         print(
-            f"| {k} | {in_place[k]:.1f} | {alone[i]:.1f} | {int(was[i])} / {int(damped[i])} | "
-            f"{held[i]} | " + " | ".join(str(c) for c in counts[i]) + " |"
+            f"| {k} | {in_place[k]:.1f} | {compiled[k]:.1f} | {alone[i]:.1f} | {part2[i]:.1f} | "
+            f"{int(was[i])} / {int(damped[i])} | {held[i]} | "
+            + " | ".join(str(c) for c in counts[i])
+            + " |"
         )
     print("by kind of call (the tick before damped / this one):")
     for before in (False, True):
