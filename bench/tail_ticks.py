@@ -2,8 +2,8 @@
 runs (`wbqp.bench.run_timed`, after one to compile and warm up); for the `--top` slowest
 after the warm-up, the active set's call on that tick (`wbqp.bench.recorded_calls`, from its
 warm start, as bench/active_set_kernel.py runs them):
-- the compiled tick in place (`wbqp.tick.compiled_tick`, the call timed in the same runs):
-  the step less the Python around the kernel;
+- the compiled tick in place (`wbqp.tick.compiled_tick`, the call timed in the same runs,
+  whose wrapper adds well under 1 us to the step): the step less the Python around it;
 - the kernel alone, the best of its passes over the calls in order (hot), and part 2
   alone on the same call (`level_by_level=True`, the best of `--runs` calls in a row);
 - whether the tick before was damped, and this one;
