@@ -1,6 +1,7 @@
 """The compiled kernels' cache (wbqp/__init__.py): a folder per state of wbqp's sources under
 $XDG_CACHE_HOME/wbqp, marked used at each import once numba has made it; the other states'
-folders, tens of MB each, removed once unused for CACHE_UNUSED_DAYS."""
+folders, tens of MB each, removed once unused for CACHE_UNUSED_DAYS, or beyond the
+CACHE_KEPT_STATES most recently used."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from wbqp import CACHE_UNUSED_DAYS, _prune_kernel_caches
+from wbqp import CACHE_KEPT_STATES, CACHE_UNUSED_DAYS, _prune_kernel_caches
 
 DAY = 86400.0  # [s]
 NOW = 2.0e9  # [s since the epoch]
@@ -54,6 +55,18 @@ def test_other_states_unused_for_the_limit_are_removed_and_the_rest_kept(tmp_pat
     assert not old.exists() and not unmarked.exists()
     assert recent.exists() and (recent / "kernels" / "a.nbc").exists()
     assert other.exists() and lone.exists()
+
+
+def test_only_the_most_recently_used_states_are_kept(tmp_path: Path) -> None:
+    """Beyond CACHE_KEPT_STATES other states, the least recently used go, however recent."""
+    root = tmp_path / "wbqp"
+    current = root / "numba-current"
+    current.mkdir(parents=True)
+    ages = [0.1 * (i + 1) for i in range(CACHE_KEPT_STATES + 3)]  # [days], all under the limit
+    folders = [state(root, f"numba-{i:02d}", days) for i, days in enumerate(ages)]
+    _prune_kernel_caches(current, NOW)
+    assert [f.exists() for f in folders] == [True] * CACHE_KEPT_STATES + [False] * 3
+    assert current.exists() and (current / "used").exists()
 
 
 def test_an_unreadable_cache_place_raises_nothing(tmp_path: Path) -> None:

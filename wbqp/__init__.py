@@ -17,6 +17,7 @@ import numba
 
 __version__ = "0.1.0"
 CACHE_UNUSED_DAYS = 30.0  # [days] another state's kernel cache unused this long is removed
+CACHE_KEPT_STATES = 8  # other states' kernel caches kept at most: the most recently used
 
 
 def _numba_cache_dir() -> str:
@@ -34,8 +35,10 @@ def _prune_kernel_caches(current: Path, now: float) -> None:
     """Mark `current`, the kernel cache folder of this state of wbqp's sources, used at `now`
     [s since the epoch] (its `used` file's time; numba makes the folder at its first
     compile), and remove its siblings (those of other states, tens of MB each) unused for
-    CACHE_UNUSED_DAYS: by their own `used` file, or their folder's time where they have
-    none. Best effort: a folder that cannot be read or removed is left as it is."""
+    CACHE_UNUSED_DAYS, and all but the CACHE_KEPT_STATES most recently used (a checkout
+    edited often makes a state a day: 73 of them held 2.7 GB here). Used: by their own
+    `used` file, or their folder's time where they have none. Best effort: a folder that
+    cannot be read or removed is left as it is."""
     try:
         if current.is_dir():
             (current / "used").touch()
@@ -43,13 +46,16 @@ def _prune_kernel_caches(current: Path, now: float) -> None:
         siblings = [p for p in current.parent.glob("numba-*") if p != current and p.is_dir()]
     except OSError:
         return
+    used: list[tuple[float, Path]] = []
     for folder in siblings:
         try:
             marker = folder / "used"
-            used = (marker if marker.exists() else folder).stat().st_mtime
+            used.append(((marker if marker.exists() else folder).stat().st_mtime, folder))
         except OSError:
             continue
-        if now - used > CACHE_UNUSED_DAYS * 86400.0:
+    used.sort(key=lambda entry: -entry[0])
+    for rank, (when, folder) in enumerate(used):
+        if rank >= CACHE_KEPT_STATES or now - when > CACHE_UNUSED_DAYS * 86400.0:
             shutil.rmtree(folder, ignore_errors=True)
 
 
