@@ -28,6 +28,7 @@ from numba import njit
 
 import wbqp.solvers.active_set as active_set
 from wbqp.bench import recorded_calls
+from wbqp.kernels.linalg import cholesky_into, cholesky_solve_into, gram, mv
 
 ROOT = Path(__file__).resolve().parent.parent
 FAST = {"reassoc", "contract"}
@@ -75,15 +76,15 @@ def householder_qr(AT: np.ndarray, Q: np.ndarray, R: np.ndarray, v: np.ndarray) 
                 Q[h, i] -= beta * t * v[i]
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True)
 def thin_q(AF: np.ndarray, L: np.ndarray, rows: np.ndarray, t: int, Q: np.ndarray) -> None:
-    """Q[:, :t] = A_F[rows[:t]]^T L_P^-T (part 1's implicit Q, made explicit)."""
+    """Q[:, :t] = A_F[rows[:t]]^T L_P^-T (part 1's implicit Q, made explicit): row h solves
+    L_P q = A_F[rows[:t], h] (active_set._forward)."""
     for h in range(AF.shape[1]):
+        column = np.empty(t)
         for i in range(t):
-            s = AF[rows[i], h]
-            for j in range(i):
-                s -= L[rows[i], j] * Q[h, j]
-            Q[h, i] = s / L[rows[i], i]
+            column[i] = AF[rows[i], h]
+        Q[h, :t] = active_set._forward(L, rows, column)
 
 
 @njit(cache=True, fastmath=FAST)
@@ -137,50 +138,19 @@ def insert_row(Q: np.ndarray, R: np.ndarray, a: np.ndarray, Qo: np.ndarray, Ro: 
             Qo[h, i], Qo[h, n] = c * u + s * v, c * v - s * u
 
 
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True)
 def direction(
     Q: np.ndarray, R: np.ndarray, c: int, s: int, e: int, residual: np.ndarray, p: np.ndarray
 ) -> None:
     """p = Q[:, c:] y, y minimising ||R[c:, s:e]^T y - residual|| (full column rank: the
-    Cholesky factor of R[c:, s:e] R[c:, s:e]^T)."""
-    n = Q.shape[0]
-    d = n - c
-    G, y = np.empty((d, d)), np.empty(d)
-    for i in range(d):
-        t = 0.0
-        for h in range(s, e):
-            t += R[c + i, h] * residual[h - s]
-        y[i] = t
-        for j in range(i + 1):
-            t = 0.0
-            for h in range(s, e):
-                t += R[c + i, h] * R[c + j, h]
-            G[i, j] = t
-    for j in range(d):
-        t = G[j, j]
-        for h in range(j):
-            t -= G[j, h] * G[j, h]
-        G[j, j] = np.sqrt(t)
-        for i in range(j + 1, d):
-            u = G[i, j]
-            for h in range(j):
-                u -= G[i, h] * G[j, h]
-            G[i, j] = u / G[j, j]
-    for i in range(d):
-        t = y[i]
-        for h in range(i):
-            t -= G[i, h] * y[h]
-        y[i] = t / G[i, i]
-    for i in range(d - 1, -1, -1):
-        t = y[i]
-        for h in range(i + 1, d):
-            t -= G[h, i] * y[h]
-        y[i] = t / G[i, i]
-    for h in range(n):
-        t = 0.0
-        for i in range(d):
-            t += Q[h, c + i] * y[i]
-        p[h] = t
+    Cholesky factor of R[c:, s:e] R[c:, s:e]^T, wbqp.kernels.linalg's)."""
+    block = R[c:, s:e]
+    G = gram(block)
+    F = np.empty(G.shape)
+    cholesky_into(G, 0.0, F)
+    y = mv(block, residual)
+    cholesky_solve_into(F, y.reshape(-1, 1))
+    p[:] = mv(Q[:, c:], y)
 
 
 @njit(cache=True, fastmath=FAST)

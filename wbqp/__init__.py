@@ -53,8 +53,7 @@ def _prune_kernel_caches(current: Path, now: float) -> None:
             used.append(((marker if marker.exists() else folder).stat().st_mtime, folder))
         except OSError:
             continue
-    used.sort(key=lambda entry: -entry[0])
-    for rank, (when, folder) in enumerate(used):
+    for rank, (when, folder) in enumerate(sorted(used, reverse=True)):  # the latest first
         if rank >= CACHE_KEPT_STATES or now - when > CACHE_UNUSED_DAYS * 86400.0:
             shutil.rmtree(folder, ignore_errors=True)
 
