@@ -4,6 +4,10 @@ after the warm-up, the active set's call on that tick (`wbqp.bench.recorded_call
 warm start, as bench/active_set_kernel.py runs them):
 - the compiled tick in place (`wbqp.tick.compiled_tick`, the call timed in the same runs,
   whose wrapper adds well under 1 us to the step): the step less the Python around it;
+- with `--hot`, the compiled tick again at once (in `--runs` runs more, each call run a
+  second time from the state and inputs it had, restored, and that run timed): the tick
+  with its code and data just used, so that the compiled tick in place less this is what
+  it pays for coming to them cold;
 - the kernel alone, the best of its passes over the calls in order (hot), and part 2
   alone on the same call (`level_by_level=True`, the best of `--runs` calls in a row);
 - whether the tick before was damped, and this one;
@@ -14,7 +18,7 @@ warm start, as bench/active_set_kernel.py runs them):
 Then the same for all the calls, by whether the tick before was damped and this one is.
 Tick k leads to sample k of the run (`RunRecord.tick_time[k]`).
 
-    python bench/tail_ticks.py [--task FILE] [--runs 9] [--top 12]
+    python bench/tail_ticks.py [--task FILE] [--runs 9] [--top 12] [--hot]
 """
 
 from __future__ import annotations
@@ -83,20 +87,40 @@ def counted(calls: list[tuple[Any, np.ndarray, bool]]) -> np.ndarray:
     return np.array(json.loads(out), dtype=int).reshape(-1, len(COUNTED))
 
 
-def compiled_in_place(task: Any, robot: Any, runs: int) -> tuple[list[Any], np.ndarray]:
+def compiled_in_place(
+    task: Any, robot: Any, runs: int, again: bool = False
+) -> tuple[list[Any], np.ndarray]:
     """`runs` timed QP runs, and each tick's best time of `wbqp.tick.compiled_tick` over
     them [us], indexed as `RunRecord.tick_time` (the calls before a run's loop, as its
-    Controller is made, left out)."""
-    kernel = wbqp.tick.compiled_tick
+    Controller is made, left out). `again`: the time of each call run a second time at once
+    instead, from the arrays it read and wrote (its arguments and the `TickConstants`'
+    arrays) as they were (the run goes on from the second's result)."""
+    kernel, constants = wbqp.tick.compiled_tick, wbqp.tick.TickConstants
     seconds: list[float] = []
+    arrays: dict[int, list[np.ndarray]] = {}  # each TickConstants' arrays, by its id
+
+    def recorded(*fields: Any) -> Any:
+        made = constants(*fields)  # type: ignore[no-untyped-call]
+        arrays[id(made)] = [f for f in fields if isinstance(f, np.ndarray)]
+        return made
 
     def timed(*args: Any) -> Any:
+        if again:
+            state = [a for a in args if isinstance(a, np.ndarray)] + arrays[id(args[-1])]
+            before = [a.copy() for a in state]
         start = time.perf_counter()
         result = kernel(*args)
         seconds.append(time.perf_counter() - start)
+        if again:  # (the state after it is the first run's: the tick is deterministic)
+            for a, b in zip(state, before, strict=True):
+                a[...] = b
+            start = time.perf_counter()
+            result = kernel(*args)
+            seconds[-1] = time.perf_counter() - start
         return result
 
     wbqp.tick.compiled_tick = timed  # type: ignore[assignment]  # (looked up at each call)
+    wbqp.tick.TickConstants = recorded  # type: ignore[assignment,misc]  # (looked up at each bind)
     try:
         records, best = [], None
         for _ in range(runs):
@@ -107,6 +131,7 @@ def compiled_in_place(task: Any, robot: Any, runs: int) -> tuple[list[Any], np.n
             records.append(record)
     finally:
         wbqp.tick.compiled_tick = kernel
+        wbqp.tick.TickConstants = constants  # type: ignore[misc]
     assert best is not None
     return records, best * 1e6
 
@@ -130,6 +155,7 @@ def main() -> None:
     parser.add_argument("--task", type=Path, default=ROOT / "tasks" / "hands_out_of_reach.yaml")
     parser.add_argument("--runs", type=int, default=9, help="timed runs, each tick's best")
     parser.add_argument("--top", type=int, default=12, help="the slowest ticks shown")
+    parser.add_argument("--hot", action="store_true", help="also each tick run again at once")
     parser.add_argument("--count", type=Path, help=argparse.SUPPRESS)  # (the child's)
     args = parser.parse_args()
     if args.count:
@@ -141,6 +167,7 @@ def main() -> None:
     if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in runs):
         raise SystemExit(f"{args.task}: the runs held different bounds (not the same ticks)")
     in_place = np.min([r.tick_time for r in runs], axis=0) * 1e6
+    hot = compiled_in_place(task, robot, args.runs, again=True)[1] if args.hot else None
     calls, ticks = recorded_calls(args.task)
 
     alone = kernel_us([active_set], calls)[0]
@@ -156,6 +183,11 @@ def main() -> None:
     median, p99 = np.median(after), np.percentile(after, 99)
     print(f"{args.task}: {len(after)} ticks after the warm-up, each tick's best of {args.runs}")
     print(f"median {median:.1f} us, p99 {p99:.1f} us ({p99 / median:.2f} x median)")
+    if hot is not None:
+        for name, us in (("in place", compiled), ("again at once", hot)):
+            part = us[1 + WARMUP :]
+            m, p = np.median(part), np.percentile(part, 99)
+            print(f"the compiled tick {name}: median {m:.1f} us, p99 {p:.1f} us ({p / m:.2f} x)")
     searched = [k for k in range(1 + WARMUP, len(in_place)) if k in call_at]
     search = np.array([alone[call_at[k]] for k in searched])
     print(
@@ -166,17 +198,21 @@ def main() -> None:
         f"{np.median([part2[call_at[k]] for k in searched]):.1f}"
     )
     head = (
-        "| tick | in place [us] | compiled tick in place [us] | kernel alone [us] | "
-        "part 2 alone [us] | before / now damped | held |"
+        "| tick | in place [us] | compiled tick in place [us] | "
+        + ("again at once [us] | " if hot is not None else "")
+        + "kernel alone [us] | part 2 alone [us] | before / now damped | held |"
     )
     print(head + " " + " | ".join(COUNTED) + " |")
     for k in (np.argsort(after)[::-1][: args.top] + 1 + WARMUP).tolist():
         i = call_at.get(k)
+        times = f"| {k} | {in_place[k]:.1f} | {compiled[k]:.1f} | "
+        if hot is not None:
+            times += f"{hot[k]:.1f} | "
         if i is None:
-            print(f"| {k} | {in_place[k]:.1f} | {compiled[k]:.1f} | (no search: the projection) |")
+            print(times + "(no search: the projection) |")
             continue
         print(
-            f"| {k} | {in_place[k]:.1f} | {compiled[k]:.1f} | {alone[i]:.1f} | {part2[i]:.1f} | "
+            times + f"{alone[i]:.1f} | {part2[i]:.1f} | "
             f"{int(was[i])} / {int(damped[i])} | {held[i]} | "
             + " | ".join(str(c) for c in counts[i])
             + " |"
