@@ -8,6 +8,9 @@ warm start, as bench/active_set_kernel.py runs them):
   second time from the state and inputs it had, restored, and that run timed): the tick
   with its code and data just used, so that the compiled tick in place less this is what
   it pays for coming to them cold;
+- with `--gap MS`, every timed run waits MS milliseconds before each compiled tick, as a
+  loop that waits for its next period does (the step's time includes the wait: read the
+  compiled tick's column);
 - the kernel alone, the best of its passes over the calls in order (hot), and part 2
   alone on the same call (`level_by_level=True`, the best of `--runs` calls in a row);
 - whether the tick before was damped, and this one;
@@ -18,7 +21,7 @@ warm start, as bench/active_set_kernel.py runs them):
 Then the same for all the calls, by whether the tick before was damped and this one is.
 Tick k leads to sample k of the run (`RunRecord.tick_time[k]`).
 
-    python bench/tail_ticks.py [--task FILE] [--runs 9] [--top 12] [--hot]
+    python bench/tail_ticks.py [--task FILE] [--runs 9] [--top 12] [--hot] [--gap MS]
 """
 
 from __future__ import annotations
@@ -88,13 +91,14 @@ def counted(calls: list[tuple[Any, np.ndarray, bool]]) -> np.ndarray:
 
 
 def compiled_in_place(
-    task: Any, robot: Any, runs: int, again: bool = False
+    task: Any, robot: Any, runs: int, again: bool = False, gap_s: float = 0.0
 ) -> tuple[list[Any], np.ndarray]:
     """`runs` timed QP runs, and each tick's best time of `wbqp.tick.compiled_tick` over
     them [us], indexed as `RunRecord.tick_time` (the calls before a run's loop, as its
     Controller is made, left out). `again`: the time of each call run a second time at once
     instead, from the arrays it read and wrote (its arguments and the `TickConstants`'
-    arrays) as they were (the run goes on from the second's result)."""
+    arrays) as they were (the run goes on from the second's result). `gap_s`: a wait
+    before each call [s]."""
     kernel, constants = wbqp.tick.compiled_tick, wbqp.tick.TickConstants
     seconds: list[float] = []
     arrays: dict[int, list[np.ndarray]] = {}  # each TickConstants' arrays, by its id
@@ -108,6 +112,8 @@ def compiled_in_place(
         if again:
             state = [a for a in args if isinstance(a, np.ndarray)] + arrays[id(args[-1])]
             before = [a.copy() for a in state]
+        if gap_s:
+            time.sleep(gap_s)
         start = time.perf_counter()
         result = kernel(*args)
         seconds.append(time.perf_counter() - start)
@@ -156,6 +162,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=9, help="timed runs, each tick's best")
     parser.add_argument("--top", type=int, default=12, help="the slowest ticks shown")
     parser.add_argument("--hot", action="store_true", help="also each tick run again at once")
+    parser.add_argument("--gap", type=float, default=0.0, help="a wait before each tick [ms]")
     parser.add_argument("--count", type=Path, help=argparse.SUPPRESS)  # (the child's)
     args = parser.parse_args()
     if args.count:
@@ -163,11 +170,12 @@ def main() -> None:
         return
     task, robot = load_task(args.task)
     run_timed(task, robot, "qp")
-    runs, compiled = compiled_in_place(task, robot, args.runs)
+    gap = args.gap * 1e-3
+    runs, compiled = compiled_in_place(task, robot, args.runs, gap_s=gap)
     if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in runs):
         raise SystemExit(f"{args.task}: the runs held different bounds (not the same ticks)")
     in_place = np.min([r.tick_time for r in runs], axis=0) * 1e6
-    hot = compiled_in_place(task, robot, args.runs, again=True)[1] if args.hot else None
+    hot = compiled_in_place(task, robot, args.runs, True, gap)[1] if args.hot else None
     calls, ticks = recorded_calls(args.task)
 
     alone = kernel_us([active_set], calls)[0]
@@ -179,15 +187,16 @@ def main() -> None:
     counts = counted([(p, w, bool(was[i])) for i, (p, w) in enumerate(calls)])
     call_at = {tick: i for i, tick in enumerate(ticks)}
 
-    after = in_place[1 + WARMUP :]
-    median, p99 = np.median(after), np.percentile(after, 99)
+    after = (compiled if gap else in_place)[1 + WARMUP :]  # (the slowest ticks by it)
     print(f"{args.task}: {len(after)} ticks after the warm-up, each tick's best of {args.runs}")
-    print(f"median {median:.1f} us, p99 {p99:.1f} us ({p99 / median:.2f} x median)")
-    if hot is not None:
-        for name, us in (("in place", compiled), ("again at once", hot)):
+    if gap:
+        print(f"each tick after a wait of {args.gap} ms (in the step's time: in place's column)")
+    lines = (("step", in_place), ("compiled tick in place", compiled), ("same again", hot))
+    for name, us in lines:
+        if us is not None and not (gap and name == "step"):
             part = us[1 + WARMUP :]
             m, p = np.median(part), np.percentile(part, 99)
-            print(f"the compiled tick {name}: median {m:.1f} us, p99 {p:.1f} us ({p / m:.2f} x)")
+            print(f"the {name}: median {m:.1f} us, p99 {p:.1f} us ({p / m:.2f} x median)")
     searched = [k for k in range(1 + WARMUP, len(in_place)) if k in call_at]
     search = np.array([alone[call_at[k]] for k in searched])
     print(
