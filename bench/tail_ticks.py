@@ -175,7 +175,11 @@ def main() -> None:
     if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in runs):
         raise SystemExit(f"{args.task}: the runs held different bounds (not the same ticks)")
     in_place = np.min([r.tick_time for r in runs], axis=0) * 1e6
-    hot = compiled_in_place(task, robot, args.runs, True, gap)[1] if args.hot else None
+    hot = None
+    if args.hot:
+        again, hot = compiled_in_place(task, robot, args.runs, True, gap)
+        if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in again):
+            raise SystemExit(f"{args.task}: run again at once, the ticks held other bounds")
     calls, ticks = recorded_calls(args.task)
 
     alone = kernel_us([active_set], calls)[0]
