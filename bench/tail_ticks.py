@@ -172,14 +172,10 @@ def main() -> None:
     run_timed(task, robot, "qp")
     gap = args.gap * 1e-3
     runs, compiled = compiled_in_place(task, robot, args.runs, gap_s=gap)
-    if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in runs):
+    again, hot = compiled_in_place(task, robot, args.runs, True, gap) if args.hot else ([], None)
+    if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in runs + again):
         raise SystemExit(f"{args.task}: the runs held different bounds (not the same ticks)")
     in_place = np.min([r.tick_time for r in runs], axis=0) * 1e6
-    hot = None
-    if args.hot:
-        again, hot = compiled_in_place(task, robot, args.runs, True, gap)
-        if any(not np.array_equal(r.active_bounds, runs[0].active_bounds) for r in again):
-            raise SystemExit(f"{args.task}: run again at once, the ticks held other bounds")
     calls, ticks = recorded_calls(args.task)
 
     alone = kernel_us([active_set], calls)[0]
