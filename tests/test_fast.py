@@ -171,6 +171,34 @@ def test_damped_hierarchy_damps_as_lexicographic_lstsq() -> None:
     assert np.allclose(damped_hierarchy(A, b, ends, x_post), x_ref, atol=1e-12)
 
 
+def test_level_projection_declines_where_a_level_is_damped_or_unmet() -> None:
+    """`level_projection` applies only where every level is met exactly with no singular
+    value under SIGMA_SAFE, and then has the hierarchy's rates. Random stacks whose own
+    smallest singular value is under SIGMA_SAFE: a second level nearly dependent on the
+    first (1e-3: damped; 0.1: not), or with a row repeated and its target not (unmet)."""
+    rng = np.random.default_rng(11)
+    n, ends = 12, np.array([4, 4, 7, 7])
+    outcomes = set()
+    for trial in range(24):
+        A1, A2 = rng.normal(size=(4, n)), rng.normal(size=(3, n))
+        kind = trial % 3
+        if kind < 2:  # row 0 of level 2 near row 0 of level 1
+            A2[0] = A1[0] + (1e-3, 0.1)[kind] * rng.normal(size=n) / np.sqrt(n)
+        else:  # a row of level 2 twice, with two targets
+            A2[1] = A2[0]
+        A, b = np.vstack([A1, A2]), rng.normal(size=7)
+        x_post = rng.normal(size=n)
+        levels = [Level("1", A1, b[:4]), Level("2", A2, b[4:]), Level("posture", np.eye(n), x_post)]
+        x_ref, damping = lexicographic_lstsq(levels, n)
+        met = all(np.linalg.norm(L.A @ x_ref - L.b) < 1e-9 for L in levels[:2])
+        expected = met and max(damping) == 0.0
+        x, applies = level_projection(A, b, ends, x_post, gram(A))
+        assert applies == expected, (trial, damping, met)
+        assert not applies or np.allclose(x, x_ref, atol=1e-9)
+        outcomes.add((kind, applies))
+    assert outcomes == {(0, False), (1, True), (2, False)}  # each case as it should be
+
+
 def test_joint_bounds_keep_every_joint_in_range(talos: Robot) -> None:
     limits = JointLimits(talos)
     rng = np.random.default_rng(3)
