@@ -638,6 +638,33 @@ def test_the_projection_is_not_tried_after_a_damped_tick() -> None:
             assert not np.any(kept)
 
 
+def test_a_projection_past_a_bound_is_left_to_the_active_set() -> None:
+    """`projection_first` keeps the projection only where it is inside the bounds to 1e-12
+    (`bounded_velocity`): one rate 1e-13 past either bound is kept, put on it; 1e-8 or 1e-5
+    past, it is left to the active set, which holds the rate there and still meets the first
+    level exactly (clipping the projection there would leave that level off)."""
+    rng = np.random.default_rng(13)
+    n = 10
+    A, b, xp = rng.normal(size=(6, n)), rng.normal(size=6), rng.normal(size=n)
+    ends = np.array([3, 6])
+    B, c1 = np.zeros((6, 0)), np.zeros(0, dtype=np.int64)
+    wide = np.full(n, 1e3)
+    x0 = solve((A, b, ends, xp, -wide, wide), COLD)[0]
+    for i, side in ((2, 1), (7, -1)):
+        for past in (1e-13, 1e-8, 1e-5):
+            lb, ub = -wide.copy(), wide.copy()
+            (ub if side > 0 else lb)[i] = x0[i] - side * past
+            trail = np.zeros((stages(len(ends)), n), dtype=np.int64)
+            v = np.zeros(n + 6)
+            done = projection_first(A, b, ends, B, c1, xp, lb, ub, trail, np.array([False]), v)
+            assert done == (past < 1e-12), (i, side, past)
+            x = v[6:] if done else solve((A, b, ends, xp, lb, ub), trail)[0]
+            assert x[i] == (ub[i] if side > 0 else lb[i])
+            if not done:
+                assert trail[-1, i] == side  # the cold start holds the rate it crossed
+                assert np.abs(A[:3] @ x - b[:3]).max() < 1e-11
+
+
 def test_the_tick_after_a_damped_one_gets_the_same_rates_bit_for_bit() -> None:
     """`was_damped` (the dampings computed at once, not after the tests that no level is
     damped) changes nothing but the path: the same rates, trail, status and damping, bit

@@ -209,10 +209,11 @@ def test_joint_bounds_keep_every_joint_in_range(talos: Robot) -> None:
         assert np.all(lb <= ub)
         q[7:] += rng.uniform(lb, ub) * dt
         assert np.all(q[7:] >= limits.q_min - 1e-12) and np.all(q[7:] <= limits.q_max + 1e-12)
-    outside = talos.q_nominal.copy()
-    outside[7] = limits.q_max[0] + 0.5  # a joint past its stop may only come back
-    lb, ub = limits.bounds(outside, dt)
-    assert ub[0] < 0 and lb[0] <= ub[0]
+    for i, sign in ((0, 1.0), (3, -1.0)):  # a joint 0.5 rad past a stop may only come back,
+        outside = talos.q_nominal.copy()  # at most as fast as its velocity limit allows
+        outside[7 + i] = (limits.q_max if sign > 0 else limits.q_min)[i] + sign * 0.5
+        lb, ub = limits.bounds(outside, dt)
+        assert np.isfinite(limits.v_max[i]) and lb[i] == ub[i] == -sign * limits.v_max[i]
 
 
 def test_symmetric_eigen_and_the_least_norm_solve_are_lapacks() -> None:
