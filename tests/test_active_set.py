@@ -20,6 +20,7 @@ from wbqp.solvers.active_set import (
     _factor_at,
     _gram_search,
     _held_key,
+    _held_multipliers,
     _jump,
     _released,
     _spans,
@@ -178,6 +179,30 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
         checked += 1
         damped += any(damping)
     assert checked > 100 and damped > 30
+
+
+def test_fixed_rates_stay_fixed_and_the_search_settles() -> None:
+    """Random problems with one to three rates fixed (lb = ub, as a joint past its stop or an
+    acceleration window at one makes), away from the unbounded solution and from 0: both
+    searches settle, cold and warm, with those rates on their value, equal to the cascade."""
+    rng = np.random.default_rng(17)
+    checked = 0
+    for trial in range(120):
+        A, b, ends, xp, lb, ub = random_problem(rng, damped=trial % 2 == 1)
+        free = damped_hierarchy(A, b, ends, xp)
+        fixed = rng.choice(len(xp), size=int(rng.integers(1, 4)), replace=False)
+        lb[fixed] = ub[fixed] = free[fixed] + rng.choice([-1.0, 1.0], len(fixed)) * 0.3
+        problem = (A, b, ends, xp, lb, ub)
+        if Reference().solve(problem)[0] is None:
+            continue
+        warm = rng.integers(-1, 2, size=(stages(len(ends)), len(xp)))
+        for start in (COLD, warm):
+            for by_levels in (False, True):
+                x, _, status, _ = solve(problem, start, by_levels)
+                assert status == SETTLED and np.array_equal(x[fixed], lb[fixed])
+                assert_equal_to_the_cascade(problem, x)
+        checked += 1
+    assert checked > 100
 
 
 @pytest.mark.parametrize("name", ["hands_out_of_reach", "deep_squat"])
@@ -515,6 +540,45 @@ def test_a_factor_of_the_levels_a_stage_reads_is_the_whole_factor_there() -> Non
         np.testing.assert_array_equal(more[3], whole[3])
         assert np.shares_memory(_factor_at(A, side, spans, factors, keys, levels)[3], more[3])
     assert partial > 20
+
+
+def test_the_held_multipliers_are_the_kkt_ones_above_rows_unique_or_not() -> None:
+    """`_held_multipliers` at any x: mu (signed by each rate's side) with Z^T g = Z_W^T mu in
+    least squares, Z an orthonormal basis of what the rows above leave free (by the SVD), g
+    the stage's gradient (3 rates of 12 held, 7 rows: mu is unique). Both of its ways: every
+    row above a pivot on the free rates (c = s, nu from the triangle), and two rows above
+    equal there (c < s: they differ only on a held rate), where nu is not unique and
+    P = Z Z^T gives mu (that rate's is not unique either, its unit row being in the rows
+    above's span: the least-norm one, 0)."""
+    rng = np.random.default_rng(23)
+    ways = set()
+    for trial in range(80):
+        n, c_less = 12, trial % 2 == 1
+        A = rng.normal(size=(7, n))
+        held = rng.choice(n, size=3, replace=False)
+        if c_less:
+            A[1] = A[0]
+            A[1, held[0]] += 1.0  # independent on all columns, equal on the free ones
+        b, x, target = rng.normal(size=7), rng.normal(size=n), rng.normal(size=n)
+        spans = _spans(np.array([3, 5, 7]))  # levels of 3, 2 and 2 rows
+        side = np.zeros(n, dtype=np.int64)
+        side[held] = rng.choice([-1, 1], size=3)
+        L0, rows0, _ = lq_by_levels(A, gram(A), n, spans)
+        for k in (1, 2, 3):  # the levels below the first, then the posture level
+            free, held_, AF, L, rows, _ = _factor(A, side, spans, min(k + 1, 3))
+            stage = _stage(rows, spans, k, 7)
+            s, e, c, _, norm = stage
+            lam2 = 0.0 if norm or trial % 4 < 2 else 0.05
+            mu, _ = _held_multipliers(
+                A, b, AF, L, rows, L0, rows0, free, held_, side, x, stage, lam2, target
+            )
+            g = x - target if norm else A[s:e].T @ (A[s:e] @ x - b[s:e]) + lam2 * x
+            _, sv, Vt = np.linalg.svd(A[:s])
+            Z = Vt[np.count_nonzero(sv > 1e-10) :].T
+            expected = np.linalg.lstsq(Z[held_].T, Z.T @ g, rcond=1e-10)[0] * side[held_]
+            np.testing.assert_allclose(mu, expected, atol=1e-9 * (1.0 + np.abs(g).max()))
+            ways.add(c == s)
+    assert ways == {True, False}
 
 
 def test_a_jump_refused_before_its_factor_would_be_refused_after_it() -> None:

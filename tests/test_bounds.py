@@ -13,7 +13,7 @@ import pytest
 
 from wbqp.bench import RecordingQpSolver
 from wbqp.command import build_command
-from wbqp.controller import Controller
+from wbqp.controller import Controller, qp_options
 from wbqp.limits import ON_BOUND, JointLimits
 from wbqp.record import Measures, summary
 from wbqp.robot import Robot
@@ -306,3 +306,20 @@ def test_a_subclass_that_solves_its_own_way_gets_the_python_tick_and_the_same_ru
     np.testing.assert_allclose(python.q, compiled.q, atol=1e-8)  # (their kinematics round apart)
     np.testing.assert_array_equal(python.active_bounds, compiled.active_bounds)
     assert python.active_limits == compiled.active_limits  # the same joints, by name
+
+
+def test_the_python_tick_keeps_the_acceleration_and_jerk_limits_of_the_compiled_tick(
+    tmp_path: Path,
+) -> None:
+    """With limits.acceleration and limits.jerk on (their windows from the rates of the two
+    ticks before), a subclass's Python tick (`QpSolver.solve`) runs the compiled tick's run:
+    the same configurations to 1e-8 rad and the same bounds held on the same ticks."""
+    limits = "limits: {acceleration: 40.0, jerk: 2000.0}\n"
+    task, robot = load_task(
+        write_task(tmp_path, FAR_RIGHT.replace("dt: 0.005\n", f"dt: 0.005\n{limits}"))
+    )
+    recording = RecordingQpSolver(robot, **qp_options(task))
+    python, compiled = run(task, robot, "qp", solver=recording), run(task, robot, "qp")
+    assert len(recording.calls) > 100
+    np.testing.assert_allclose(python.q, compiled.q, atol=1e-8)
+    np.testing.assert_array_equal(python.active_bounds, compiled.active_bounds)

@@ -9,16 +9,18 @@ import numpy as np
 import pytest
 
 from wbqp.cli import main
-from wbqp.command import Command
+from wbqp.command import Command, build_command
 from wbqp.kinematics import Kinematics
 from wbqp.record import Measures, RunRecord, summary
 from wbqp.robot import Robot
 from wbqp.run import run
+from wbqp.scenario import Scenario
 from wbqp.solvers import Solution
 from wbqp.solvers.backends import available_backends
 from wbqp.solvers.fsem import FsemSolver
 from wbqp.solvers.qp import QpSolver, lexicographic_lstsq
 from wbqp.taskfile import load_task
+from wbqp.types import LIMBS
 
 from .conftest import TASKS, write_task
 
@@ -145,6 +147,32 @@ def test_priority_balance_at_solver_precision_while_the_hand_takes_the_rest(
     assert np.count_nonzero(rec.active_bounds) > 20 and rec.cascade_ticks == 0
 
 
+class WithCascade(QpSolver):
+    """The active set's tick, with the cascade on daqp solving the same tick beside it: the
+    tasks each reports unmet by over 1e-5 (well above MET) collected tick by tick."""
+
+    def __init__(self, robot: Robot) -> None:
+        super().__init__(robot)
+        self.cascade = QpSolver(robot, backend="daqp")
+        self.unmet: list[tuple[set[str], set[str], bool]] = []
+
+    def solve(self, kin: Kinematics, cmd: Command, dt: float) -> Solution:
+        sol, other = super().solve(kin, cmd, dt), self.cascade.solve(kin, cmd, dt)
+        clear = [{k for k, r in s.unmet.items() if r > 1e-5} for s in (sol, other)]
+        self.unmet.append((clear[0], clear[1], other.cascade))
+        return sol
+
+
+def test_the_cascade_reports_the_unmet_tasks_the_active_set_does(tmp_path: Path) -> None:
+    """On the hand out of reach, the cascade (its Python path, `QpSolver.resolve`, on the
+    ticks where bounds bind) names the same unmet tasks as the active set on every tick."""
+    task, robot = load_task(write_task(tmp_path, FAR))
+    solver = WithCascade(robot)
+    run(task, robot, "qp", solver=solver)
+    assert all(ours == theirs for ours, theirs, _ in solver.unmet)
+    assert sum(bool(ours) and cascade for ours, _, cascade in solver.unmet) > 20
+
+
 def test_unreachable_task_exits_0_and_names_what_was_not_met(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -213,3 +241,26 @@ def test_lexicographic_lstsq_is_strict(talos: Robot) -> None:
     Z = np.linalg.svd(A1)[2][6:].T
     y = np.linalg.lstsq(A2 @ Z, b2 - A2 @ x0, rcond=None)[0]
     assert np.allclose(x, x0 + Z @ y, atol=1e-10)
+
+
+def test_a_task_just_unmet_is_named_by_the_cascade_and_the_active_set(talos: Robot) -> None:
+    """The left arm held still by its bounds (lb = ub = 0) while its hand is asked to move at
+    1e-6 m/s and the right one to stay: both hands' residuals (one level) lie between MET and
+    100 MET, and the cascade's Python path (`QpSolver.resolve`) names both unmet with the
+    active set's residuals, as the active set does."""
+    task, _ = load_task(TASKS / "stretch_arms.yaml")
+    kin = Kinematics(talos)
+    kin.update(talos.q_nominal)
+    refs = Scenario(task, talos).at(0, kin)
+    cmd = build_command(refs, kin, np.zeros(3))
+    cmd.twists[[LIMBS.index("left_hand"), LIMBS.index("right_hand")]] = 0.0
+    cmd.twists[LIMBS.index("left_hand"), 0] = 1e-6  # [m/s]
+    active, cascade = QpSolver(talos), QpSolver(talos, backend="daqp")
+    lb, ub = active.limits.bounds(kin.q, 0.005)
+    arm = talos.limbs["left_hand"].idx_v - 6
+    lb[arm] = ub[arm] = 0.0
+    ours, theirs = active.finish(kin, cmd, lb, ub), cascade.finish(kin, cmd, lb, ub)
+    assert theirs.cascade and set(ours.unmet) == set(theirs.unmet)
+    assert set(ours.unmet) == {"target left_hand", "target right_hand"}  # (one level: both)
+    for name, residual in ours.unmet.items():
+        assert 1e-7 < residual < 1e-5 and abs(theirs.unmet[name] - residual) < 1e-9
