@@ -3,6 +3,7 @@ the timed runs are."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 
 from wbqp.bench import (
     WARMUP,
+    Pacer,
     best,
     check,
     each_tick_best,
@@ -18,6 +20,7 @@ from wbqp.bench import (
     split_stats,
     stats,
     time_floor,
+    time_paced,
     time_placo,
     time_planning,
     time_wbqp,
@@ -140,3 +143,33 @@ def test_a_reach_task_is_a_task_file_of_its_robot(robot: str, tmp_path: Path) ->
                 (20.0, 2.0, 2000.0 if smoothed else 0.0) if limited else (0.0, 20.0, 0.0)
             )
             assert task.controller.dynamics_filter == (1 if smoothed else 0)
+
+
+def test_a_pacer_waits_for_each_period_and_keeps_its_schedule() -> None:
+    """Five calls 3 ms apart take at least four periods; after a tick that overran its period
+    (a 10 ms wait here) the next call returns at once, the schedule kept."""
+    pace = Pacer(0.003)
+    start = time.perf_counter()
+    for _ in range(5):
+        pace()
+    assert time.perf_counter() - start >= 4 * 0.003
+    time.sleep(0.010)
+    late = time.perf_counter()
+    pace()
+    assert time.perf_counter() - late < 0.0015
+
+
+def test_paced_loops_wait_outside_their_ticks_and_are_checked(tmp_path: Path) -> None:
+    """`time_paced`: the QP's run and placo's loop each wait for the period before each tick
+    (together at least twice the ticks' periods of wall time), the ticks timed without the
+    wait, the QP's split by active bounds as in `timed_figures`, and the runs checked."""
+    task, robot = load_task(write_task(tmp_path, SHORT))
+    ticks, period = task_ticks(task), 0.004
+    start = time.perf_counter()
+    figures, problems = time_paced(task, robot, period, 1)
+    assert time.perf_counter() - start >= 2 * (ticks - 2) * period
+    assert problems == []
+    qp, placo = figures["qp"], figures["placo"]
+    assert qp["bounds_free"]["ticks"] + qp["bounds_active"]["ticks"] == ticks - WARMUP
+    for part in (qp, placo):  # a tick with the wait in it would last over the period
+        assert 0 < part["tick_us_median"] <= part["tick_us_p99"] < 0.5 * period * 1e6

@@ -193,12 +193,32 @@ def check(s: dict[str, Any], solver: str) -> list[str]:
     return problems
 
 
-def run_timed(task: TaskFile, robot: Robot, solver: str, **qp: Any) -> RunRecord:
+class Pacer:
+    """Waits for the next period before each tick, as a loop at a fixed rate does: the
+    first call sets the clock; each later one sleeps until the period after the last
+    deadline (at once where the tick overran it). The wait is outside the timed tick."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.deadline: float | None = None
+
+    def __call__(self, *_: Any) -> None:  # (also `run`'s progress callback: (done, total))
+        now = time.perf_counter()
+        self.deadline = now if self.deadline is None else self.deadline + self.period_s
+        if self.deadline > now:
+            time.sleep(self.deadline - now)
+
+
+def run_timed(
+    task: TaskFile, robot: Robot, solver: str, *, period_s: float = 0.0, **qp: Any
+) -> RunRecord:
     """One timed run of wbqp's `solver` on the task (the QP the task file configures,
-    `qp_options`, the options `qp` replacing its own)."""
+    `qp_options`, the options `qp` replacing its own); with `period_s` > 0 [s] each tick
+    waits for its period (`Pacer`)."""
+    pace = Pacer(period_s) if period_s > 0 else None
     if solver != "qp":
-        return run(task, robot, solver)
-    return run(task, robot, "qp", solver=QpSolver(robot, **(qp_options(task) | qp)))
+        return run(task, robot, solver, progress=pace)
+    return run(task, robot, "qp", pace, QpSolver(robot, **(qp_options(task) | qp)))
 
 
 def timed_figures(rec: RunRecord, solver: str) -> tuple[dict[str, Any], list[str]]:
@@ -259,11 +279,15 @@ def time_floor(robot: Robot, q: np.ndarray, ticks: int) -> dict[str, float]:
     return stats(times)
 
 
-def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, float], list[str]]:
-    """placo's own loop on the references of a wbqp run of the same task (see module doc)."""
+def time_placo(
+    task: TaskFile, robot: Robot, repeats: int, period_s: float = 0.0
+) -> tuple[dict[str, float], list[str]]:
+    """placo's own loop on the references of a wbqp run of the same task (see module doc);
+    with `period_s` > 0 [s] each tick waits for its period (`Pacer`)."""
     reference = run(task, robot, "fsem")  # where the references come from (not timed)
     results, problems = [], []
     for _ in range(repeats):
+        pace = Pacer(period_s) if period_s > 0 else None
         stack = placo_stack(robot, task)
         wrapper, solver, frames, com = stack.wrapper, stack.solver, stack.frames, stack.com
         T = len(reference.q)
@@ -273,6 +297,8 @@ def time_placo(task: TaskFile, robot: Robot, repeats: int) -> tuple[dict[str, fl
         for k in range(T - 1):
             support = [f for i, f in enumerate(FEET) if reference.support[k + 1, i]]
             targets = {limb: reference.target_ref[k + 1, i] for i, limb in enumerate(LIMBS)}
+            if pace is not None:
+                pace()
             start = time.perf_counter()
             for limb, task_ in frames.items():
                 if limb in support:
@@ -353,13 +379,33 @@ def time_planning(robot: Robot, repeats: int = 20) -> dict[str, float]:
     return {"walk_s": walk_duration(config), "plan_ms_median": float(np.median(times) * 1e3)}
 
 
+def time_paced(
+    task: TaskFile, robot: Robot, period_s: float, repeats: int
+) -> tuple[dict[str, Any], list[str]]:
+    """The QP's figures (`timed_figures`: split by active bounds) and placo's (`stats`) in
+    loops that wait for their period [s] before each tick, the repeats interleaved, the best
+    of each kept (`best`); and what the runs broke."""
+    runs: dict[str, list[dict[str, Any]]] = {"qp": [], "placo": []}
+    problems: list[str] = []
+    for _ in range(repeats):
+        timed, broke = timed_figures(run_timed(task, robot, "qp", period_s=period_s), "qp")
+        placo, placo_broke = time_placo(task, robot, 1, period_s)
+        runs["qp"].append(timed)
+        runs["placo"].append(placo)
+        problems += [f"qp: {p}" for p in broke] + [f"placo: {p}" for p in placo_broke]
+    return {name: best(results) for name, results in runs.items()}, sorted(set(problems))
+
+
 def bench(
     tasks_dir: Path | None = None,
     quick: bool = False,
     progress: Callable[[str], None] | None = None,
+    period_ms: float = 0.0,
 ) -> dict[str, Any]:
     """Every stack and the scaling sweep. The repeats are interleaved (qp, fsem, placo and
-    floor once each, then again), so a slow spell of the machine hits every solver alike."""
+    floor once each, then again), so a slow spell of the machine hits every solver alike.
+    With `period_ms` > 0, also the QP's and placo's loops waiting for that period before each
+    tick (`time_paced`), under "paced"."""
     tasks_dir = tasks_dir or _tasks_dir()
     repeats = 1 if quick else 3
     say = progress or (lambda _: None)
@@ -405,6 +451,13 @@ def bench(
             )
             _note(out, stack.name, f"qp-cascade[{backend}]", problems)
         out["stacks"][stack.name] = row
+        if period_ms > 0:
+            say(f"{stack.name}: qp and placo, each tick after a wait for its {period_ms:g} ms")
+            paced, problems = time_paced(task, robot, period_ms * 1e-3, repeats)
+            out.setdefault("paced", {"period_ms": period_ms, "stacks": {}})["stacks"][
+                stack.name
+            ] = paced
+            _note(out, stack.name, "paced", problems)
     say("scaling sweep")
     out["scaling"] = scaling(repeats)
     out["planning"] = time_planning(load_task(tasks_dir / "walk.yaml")[1])

@@ -521,18 +521,25 @@ def replay_command(run_file: Path, **view: Any) -> None:
 @app.command("bench")
 @json_option("write the figures (JSON; - for stdout)")
 @click.option("--quick", is_flag=True, help="one repeat instead of three")
-def bench_command(json_path: Path | None, quick: bool) -> None:
+@click.option(
+    "--period",
+    "period_ms",
+    type=click.FloatRange(min=0.0, min_open=True, max=100.0),
+    help="also time qp and placo in loops that wait for this period before each tick [ms]",
+)
+def bench_command(json_path: Path | None, quick: bool, period_ms: float | None) -> None:
     """Tick times of qp (each backend), fsem, placo and the kinematics floor, same stacks."""
     from wbqp.bench import PARTS, bench
 
     check_outputs({"--json": json_path}, {})
     bar = _progress(True)
+    options: dict[str, Any] = {"quick": quick, "period_ms": period_ms or 0.0}
     if bar is None:
-        result = bench(quick=quick)
+        result = bench(**options)
     else:
         with bar:
             job = bar.add_task("bench", total=None)
-            result = bench(quick=quick, progress=lambda what: bar.update(job, description=what))
+            result = bench(**options, progress=lambda what: bar.update(job, description=what))
     write_json(json_path, result)
     if is_stdout(json_path):
         return
@@ -566,6 +573,15 @@ def bench_command(json_path: Path | None, quick: bool) -> None:
                     f"{figures['tick_us_max']:.1f} us ({figures['tick_us_median'] / placo:.2f} "
                     "of placo's median)"
                 )
+    paced = result.get("paced", {"stacks": {}})
+    for name, row in paced["stacks"].items():
+        qp, placo = row["qp"], row["placo"]
+        out.print(
+            f"{name}, each tick after a wait for its {paced['period_ms']:g} ms: qp median "
+            f"{qp['tick_us_median']:.1f}, p99 {qp['tick_us_p99']:.1f} us; placo median "
+            f"{placo['tick_us_median']:.1f}, p99 {placo['tick_us_p99']:.1f} us "
+            f"(qp / placo {qp['tick_us_median'] / placo['tick_us_median']:.2f})"
+        )
     for row in result["scaling"]:
         qp, fsem = row["qp"]["tick_us_median"], row["fsem"]["tick_us_median"]
         out.print(f"scaling: {row['robot']} (nv {row['nv']}): qp {qp:.1f} us, fsem {fsem:.1f} us")
