@@ -183,8 +183,8 @@ def test_random_hierarchies_equal_the_cascade(seed: int) -> None:
 
 def test_fixed_rates_stay_fixed_and_the_search_settles() -> None:
     """Random problems with one to three rates fixed (lb = ub, as a joint past its stop or an
-    acceleration window at one makes), away from the unbounded solution and from 0: both
-    searches settle, cold and warm, with those rates on their value, equal to the cascade."""
+    acceleration window at one makes), 0.3 from the unbounded solution: both searches
+    settle, cold and warm, with those rates on their value, equal to the cascade."""
     rng = np.random.default_rng(17)
     checked = 0
     for trial in range(120):
@@ -555,27 +555,27 @@ def test_the_held_multipliers_are_the_kkt_ones_above_rows_unique_or_not() -> Non
     for trial in range(80):
         n, c_less = 12, trial % 2 == 1
         A = rng.normal(size=(7, n))
-        held = rng.choice(n, size=3, replace=False)
+        chosen = rng.choice(n, size=3, replace=False)
         if c_less:
             A[1] = A[0]
-            A[1, held[0]] += 1.0  # independent on all columns, equal on the free ones
+            A[1, chosen[0]] += 1.0  # independent on all columns, equal on the free ones
         b, x, target = rng.normal(size=7), rng.normal(size=n), rng.normal(size=n)
         spans = _spans(np.array([3, 5, 7]))  # levels of 3, 2 and 2 rows
         side = np.zeros(n, dtype=np.int64)
-        side[held] = rng.choice([-1, 1], size=3)
+        side[chosen] = rng.choice([-1, 1], size=3)
         L0, rows0, _ = lq_by_levels(A, gram(A), n, spans)
         for k in (1, 2, 3):  # the levels below the first, then the posture level
-            free, held_, AF, L, rows, _ = _factor(A, side, spans, min(k + 1, 3))
+            free, held, AF, L, rows, _ = _factor(A, side, spans, min(k + 1, 3))
             stage = _stage(rows, spans, k, 7)
             s, e, c, _, norm = stage
             lam2 = 0.0 if norm or trial % 4 < 2 else 0.05
             mu, _ = _held_multipliers(
-                A, b, AF, L, rows, L0, rows0, free, held_, side, x, stage, lam2, target
+                A, b, AF, L, rows, L0, rows0, free, held, side, x, stage, lam2, target
             )
             g = x - target if norm else A[s:e].T @ (A[s:e] @ x - b[s:e]) + lam2 * x
             _, sv, Vt = np.linalg.svd(A[:s])
             Z = Vt[np.count_nonzero(sv > 1e-10) :].T
-            expected = np.linalg.lstsq(Z[held_].T, Z.T @ g, rcond=1e-10)[0] * side[held_]
+            expected = np.linalg.lstsq(Z[held].T, Z.T @ g, rcond=1e-10)[0] * side[held]
             np.testing.assert_allclose(mu, expected, atol=1e-9 * (1.0 + np.abs(g).max()))
             ways.add(c == s)
     assert ways == {True, False}
