@@ -218,7 +218,7 @@ def run_timed(
     pace = Pacer(period_s) if period_s > 0 else None
     if solver != "qp":
         return run(task, robot, solver, progress=pace)
-    return run(task, robot, "qp", pace, QpSolver(robot, **(qp_options(task) | qp)))
+    return run(task, robot, "qp", progress=pace, solver=QpSolver(robot, **(qp_options(task) | qp)))
 
 
 def timed_figures(rec: RunRecord, solver: str) -> tuple[dict[str, Any], list[str]]:
